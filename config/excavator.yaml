@@ -45,12 +45,14 @@ links:
 
 joints:
   # Joint angles as in the paper: theta1 boom from base_link x, theta2 stick relative to boom,
-  # theta3 bucket relative to stick. Limits enclose every cylinder stroke with a small margin
-  # (the cylinders, not the pins, are the real end stops; a test checks this).
+  # theta3 bucket relative to stick. Limits enclose every cylinder stroke with a small margin (about
+  # 0.05 rad): the cylinders, not the pins, are the real end stops (docs/model_notes/cylinder_design.py
+  # prints the stroke-allowed ranges; a test checks the enclosure). The stroke-allowed ranges are about
+  # boom 0.10..1.07, stick -2.75..-0.69, bucket 0.21..2.19 rad; the stick stays on the theta2 < 0 branch.
   # velocity_rad_s / effort_N_m are URDF limits, sized for the dig (peak joint rates of about 0.3 rad/s).
-  boom_joint:   {lower_rad: -0.35, upper_rad: 1.20, velocity_rad_s: 1.0, effort_N_m: 3.0e7}
-  stick_joint:  {lower_rad: -2.60, upper_rad: -0.50, velocity_rad_s: 1.5, effort_N_m: 1.5e7}
-  bucket_joint: {lower_rad: 0.40, upper_rad: 2.60, velocity_rad_s: 2.0, effort_N_m: 1.0e7}
+  boom_joint:   {lower_rad: 0.05, upper_rad: 1.12, velocity_rad_s: 1.0, effort_N_m: 3.0e7}
+  stick_joint:  {lower_rad: -2.80, upper_rad: -0.62, velocity_rad_s: 1.5, effort_N_m: 1.5e7}
+  bucket_joint: {lower_rad: 0.15, upper_rad: 2.25, velocity_rad_s: 2.0, effort_N_m: 1.0e7}
 
 cylinders:
   # Each cylinder acts between a mount on one body ("from") and a mount on another ("to"), as in the paper:
@@ -59,7 +61,11 @@ cylinders:
   # (base = base_link). Force is positive when the cylinder pushes (extends).
   # count: identical cylinders in parallel (the force reported is their sum); bore/rod: per cylinder.
   # Strokes: retracted/extended pin-to-pin lengths; extended/retracted <= 1.9 as for real telescoping rams.
+  # Design rules (checked by docs/model_notes/cylinder_design.py and the tests): along the three digging
+  # paths every cylinder stays >= 5 % of its stroke from both ends and its moment arm |dc_i/dtheta_i| is
+  # >= 0.4 m; no dead centre (sign change of dc_i/dtheta_i) anywhere inside the joint limits and strokes.
   boom_cylinder:
+    # From the upper-structure front, below and ahead of the boom foot, to the boom underside at 3.2 m.
     from: {body: base, xz_m: [2.50, 1.20]}
     to:   {body: boom, xz_m: [3.20, -0.60]}
     min_length_m: 2.60
@@ -68,18 +74,24 @@ cylinders:
     rod_m: 0.28
     count: 2
   stick_cylinder:
+    # From the boom top at 3 m to a 1.2 m lever behind the stick pin B: extending swings the stick down
+    # and in (theta2 decreases), moment arm up to 1.2 m.
     from: {body: boom, xz_m: [3.00, 0.70]}
     to:   {body: stick, xz_m: [-1.20, 0.00]}
-    min_length_m: 3.60
-    max_length_m: 6.40
+    min_length_m: 3.75
+    max_length_m: 5.80
     bore_m: 0.36
     rod_m: 0.25
     count: 1
   bucket_cylinder:
-    from: {body: boom, xz_m: [5.20, -0.50]}
-    to:   {body: bucket, xz_m: [0.50, 0.90]}
-    min_length_m: 2.80
-    max_length_m: 6.20
+    # From a bracket on the boom nose (0.2 m beyond pin B, 1.3 m above the pin line) along the stick to the
+    # bucket lugs 1.2 m ahead of pin C and 0.5 m above its pin line. Mounting near B keeps the length almost
+    # independent of the stick angle (dc3/dtheta2 small), so one stroke serves the whole stick range
+    # without a dead centre; extending dumps the bucket (theta3 decreases).
+    from: {body: boom, xz_m: [7.90, 1.30]}
+    to:   {body: bucket, xz_m: [1.20, 0.50]}
+    min_length_m: 5.60
+    max_length_m: 7.00
     bore_m: 0.30
     rod_m: 0.20
     count: 2

@@ -1,0 +1,164 @@
+"""Offline benchmark (issue 6): the mixed-condition dig in samples/s against two per-sample peers.
+
+Workload
+    ``model.pipeline.run_dig(arm, path=tip_path)`` on the standard dig (config ``digging``: the
+    standard profile, 7.5 s, sampled at ``digging.sample_rate_hz`` = 1 kHz, 7,501 samples): inverse
+    kinematics and cylinder maps (eqs 7-17, 13-15, 20-22), the Alekseeva resistance (eq 4), the mixed
+    condition's Newton-Euler dynamics with cylinder and pin forces (eqs 1-3), power and energy (eqs 5-6).
+    The path itself is sampled once outside the timing: it is the input. ``run_dig`` with the path
+    generation included is reported too (``offline_run_dig_with_path_samples_per_s``).
+
+Peers, on the same URDF (``arm.urdf_text``) and the same states (q, qd, qdd of the workload)
+    * Pinocchio ``rnea`` called once per sample from Python (``arm.model`` and one ``data``, reused);
+    * MuJoCo ``mj_inverse`` once per sample, the model loaded from the same URDF text with gravity from
+      the config, contacts and all constraints (joint limits) disabled, joint damping and armature 0 -
+      so ``qfrc_inverse`` is the same rigid-body inverse dynamics (the two peers agree to round-off;
+      ``peer_torque_max_rel_diff`` records it every run).
+    The peers compute only the unloaded joint torques: a subset of the workload (no IK, cylinders, soil,
+    pins, power), so the ratios offline / peer are conservative.
+
+Scaling
+    The same workload on paths of 1e3 .. 1e6 samples (same 7.5 s dig, higher sample rate); the slope of
+    log(time) against log(samples) by least squares is ``offline_scaling_exponent`` (1 = linear).
+"""
+from __future__ import annotations
+
+import cProfile
+import pstats
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import pinocchio
+
+from excavator_ros.model import pipeline, trajectories
+from excavator_ros.model.arm import Arm
+
+from bench.harness import median_seconds, ratio
+
+OFFLINE_GOAL_SAMPLES_PER_S = 1e6
+OFFLINE_GOAL_OVER_MUJOCO = 5.0
+
+
+@dataclass(frozen=True)
+class OfflineSettings:
+    repeats: int
+    min_seconds: float
+    scaling_sizes: tuple[int, ...]
+    profile_top: int = 10
+
+
+FULL = OfflineSettings(repeats=7, min_seconds=0.2, scaling_sizes=(1_000, 3_000, 10_000, 30_000, 100_000,
+                                                                 300_000, 1_000_000))
+QUICK = OfflineSettings(repeats=3, min_seconds=0.05, scaling_sizes=(1_000, 10_000, 100_000))
+SMOKE = OfflineSettings(repeats=1, min_seconds=0.0, scaling_sizes=(300, 1_000, 3_000), profile_top=5)
+
+
+def standard_path(arm: Arm, samples: int | None = None) -> trajectories.TipPath:
+    """The standard dig of the config; ``samples`` (>= 2) resamples the same dig to that many points."""
+    digging = arm.cfg.digging
+    rate_hz = None if samples is None else (samples - 1) / digging.standard_duration_s
+    return trajectories.paper_path(arm.cfg, digging.standard_profile, digging.standard_duration_s, rate_hz)
+
+
+def pinocchio_loop(model: pinocchio.Model, data: pinocchio.Data, q: np.ndarray, qd: np.ndarray,
+                   qdd: np.ndarray) -> np.ndarray:
+    """Peer 1: joint torques by ``pinocchio.rnea``, one call per sample from Python."""
+    tau = np.empty_like(q)
+    for i in range(q.shape[0]):
+        tau[i] = pinocchio.rnea(model, data, q[i], qd[i], qdd[i])
+    return tau
+
+
+def mujoco_model(urdf_text: str, gravity_m_s2: float) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """MuJoCo model of the URDF set up for inverse dynamics comparable with RNEA (see module doc)."""
+    model = mujoco.MjModel.from_xml_string(urdf_text)
+    model.opt.gravity[:] = (0.0, 0.0, -gravity_m_s2)
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    model.dof_damping[:] = 0.0
+    model.dof_armature[:] = 0.0
+    return model, mujoco.MjData(model)
+
+
+def mujoco_loop(model: mujoco.MjModel, data: mujoco.MjData, q: np.ndarray, qd: np.ndarray,
+                qdd: np.ndarray) -> np.ndarray:
+    """Peer 2: joint torques by ``mujoco.mj_inverse``, one call per sample from Python."""
+    tau = np.empty_like(q)
+    for i in range(q.shape[0]):
+        data.qpos[:] = q[i]
+        data.qvel[:] = qd[i]
+        data.qacc[:] = qdd[i]
+        mujoco.mj_inverse(model, data)
+        tau[i] = data.qfrc_inverse
+    return tau
+
+
+def max_rel_diff(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest |a - b| relative to the largest |b| (one scale for the whole series)."""
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def scaling_exponent(samples: np.ndarray, seconds: np.ndarray) -> float:
+    """Least-squares slope of log(seconds) against log(samples)."""
+    return float(np.polyfit(np.log(samples), np.log(seconds), 1)[0])
+
+
+def profile(fn: Callable[[], object], top: int) -> list[dict[str, object]]:
+    """Where the time of one call of ``fn`` goes: the ``top`` functions by own time (cProfile)."""
+    profiler = cProfile.Profile()
+    profiler.runcall(fn)
+    stats = pstats.Stats(profiler).stats
+    total = sum(entry[2] for entry in stats.values())
+    rows = sorted(stats.items(), key=lambda item: item[1][2], reverse=True)[:top]
+    return [{"function": f"{path.split('/site-packages/')[-1]}:{line}({name})", "calls": entry[1],
+             "own_s": entry[2], "cumulative_s": entry[3], "share": ratio(entry[2], total)}
+            for (path, line, name), entry in rows]
+
+
+def scaling(arm: Arm, settings: OfflineSettings) -> dict[str, object]:
+    """Workload time against trajectory length and the fitted exponent."""
+    sizes, seconds = [], []
+    for size in settings.scaling_sizes:
+        path = standard_path(arm, size)
+        seconds.append(median_seconds(lambda: pipeline.run_dig(arm, path=path), settings.repeats,
+                                      settings.min_seconds))
+        sizes.append(path.t.shape[0])
+    return {"offline_scaling_exponent": scaling_exponent(np.array(sizes), np.array(seconds)),
+            "offline_scaling_samples": sizes, "offline_scaling_seconds": seconds}
+
+
+def run(arm: Arm, settings: OfflineSettings) -> dict[str, object]:
+    """Every offline figure of issue 6, medians over ``settings.repeats``."""
+    path = standard_path(arm)
+    result = pipeline.run_dig(arm, path=path)
+    q, qd, qdd = (np.ascontiguousarray(a, dtype=float) for a in (result.q, result.qd, result.qdd))
+    samples = q.shape[0]
+    mj_model, mj_data = mujoco_model(arm.urdf_text, arm.cfg.gravity_m_s2)
+    pin_data = arm.model.createData()
+
+    offline_s = median_seconds(lambda: pipeline.run_dig(arm, path=path), settings.repeats, settings.min_seconds)
+    with_path_s = median_seconds(lambda: pipeline.run_dig(arm), settings.repeats, settings.min_seconds)
+    pinocchio_s = median_seconds(lambda: pinocchio_loop(arm.model, pin_data, q, qd, qdd), settings.repeats,
+                                 settings.min_seconds)
+    mujoco_s = median_seconds(lambda: mujoco_loop(mj_model, mj_data, q, qd, qdd), settings.repeats,
+                              settings.min_seconds)
+    peer_diff = max_rel_diff(mujoco_loop(mj_model, mj_data, q, qd, qdd),
+                             pinocchio_loop(arm.model, pin_data, q, qd, qdd))
+
+    figures: dict[str, object] = {
+        "offline_samples": samples,
+        "offline_samples_per_s": samples / offline_s,
+        "offline_run_dig_with_path_samples_per_s": samples / with_path_s,
+        "pinocchio_loop_samples_per_s": samples / pinocchio_s,
+        "mujoco_loop_samples_per_s": samples / mujoco_s,
+        "peer_torque_max_rel_diff": peer_diff,
+    }
+    figures["offline_over_mujoco"] = ratio(figures["offline_samples_per_s"], figures["mujoco_loop_samples_per_s"])
+    figures["offline_over_pinocchio_loop"] = ratio(figures["offline_samples_per_s"],
+                                                   figures["pinocchio_loop_samples_per_s"])
+    figures["offline_goal_met"] = bool(figures["offline_samples_per_s"] >= OFFLINE_GOAL_SAMPLES_PER_S
+                                       and figures["offline_over_mujoco"] >= OFFLINE_GOAL_OVER_MUJOCO)
+    figures.update(scaling(arm, settings))
+    figures["offline_profile"] = profile(lambda: pipeline.run_dig(arm, path=path), settings.profile_top)
+    return figures

@@ -1,0 +1,91 @@
+"""Benchmark probe: a subscriber process that timestamps what the simulator streams, by the wall clock.
+
+Started by bench/ros_bench.py on the graph's ROS domain before the graph itself (it writes ``--ready``
+once its subscriptions exist). It records
+
+* the receipt time of every ``joint_states`` message (raw subscription: no deserialisation, so the
+  probe adds as little as possible to the timing it measures), both ``time.time()`` (one clock shared
+  with the harness, for the start -> first state latency) and ``time.monotonic()`` (for the periods);
+* every ``run_status`` (latched JSON, transient_local subscription) with its receipt time;
+
+and ends when ``run_status`` reports ``complete`` or ``error`` (or at ``--deadline-s``), writing
+everything to ``--out`` as JSON. Jitter is computed from the monotonic receipt times by the harness.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+STREAM_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL)
+LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+FINAL_STATES = ("complete", "error")
+
+
+class Probe(Node):
+    """Receipt times of joint_states and the run_status sequence."""
+
+    def __init__(self, executor: object) -> None:
+        super().__init__("bench_probe")
+        self.state_wall_s: list[float] = []
+        self.state_monotonic_s: list[float] = []
+        self.statuses: list[dict] = []
+        self.done = executor.create_future()
+        self.create_subscription(JointState, "joint_states", self._on_state, STREAM_QOS, raw=True)
+        self.create_subscription(String, "run_status", self._on_status, LATCHED_QOS)
+
+    def _on_state(self, _serialized: bytes) -> None:
+        self.state_monotonic_s.append(time.monotonic())
+        if not self.state_wall_s:
+            self.state_wall_s.append(time.time())
+
+    def _on_status(self, msg: String) -> None:
+        status = {"wall_s": time.time(), "monotonic_s": time.monotonic()}
+        try:
+            status["status"] = json.loads(msg.data)
+        except json.JSONDecodeError:
+            status["status"] = {"state": "unparsable", "data": msg.data}
+        self.statuses.append(status)
+        if status["status"].get("state") in FINAL_STATES and not self.done.done():
+            self.done.set_result(True)
+
+    def result(self) -> dict:
+        return {"first_state_wall_s": self.state_wall_s[0] if self.state_wall_s else None,
+                "state_monotonic_s": self.state_monotonic_s, "statuses": self.statuses,
+                "finished": self.done.done()}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True, help="JSON written at the end")
+    parser.add_argument("--ready", type=Path, required=True, help="file created once subscribed")
+    parser.add_argument("--deadline-s", type=float, default=600.0, help="give up waiting after this")
+    args, ros_args = parser.parse_known_args(argv)
+    rclpy.init(args=ros_args)
+    executor = EventsExecutor()
+    node = Probe(executor)
+    executor.add_node(node)
+    args.ready.touch()
+    try:
+        executor.spin_until_future_complete(node.done, timeout_sec=args.deadline_s)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        args.out.write_text(json.dumps(node.result()))
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,191 @@
+"""The middleware ceiling: bare rclpy publisher -> subscriber across two processes.
+
+The peer of the ROS pipeline benchmark (issue 6). One process publishes, per state sample, the same
+messages as the simulator (``excavator_ros.nodes.common.SIMULATOR_STREAMS`` with the types and QoS of
+its topic table: ``/clock``, three ``sensor_msgs/JointState``, one ``geometry_msgs/PoseStamped``, five
+``geometry_msgs/WrenchStamped``), reliable and keep_all, as fast as the middleware takes them; another
+process receives them raw (serialized, as the bag recorder does) with ``rclpy.experimental.EventsExecutor``
+and counts them. No model, no bag writing, no flow control beyond what reliable keep_all gives: what
+this pair reaches is the most any node graph on this machine can move.
+
+With ``--paced`` the publisher sends sample ``i`` at ``start + i / rate`` by the wall clock (absolute
+deadlines, ``time.sleep``): the peer of the real-time jitter figure. The subscriber always records the
+``time.monotonic()`` receipt time of every ``joint_states`` message, as bench/probe.py does for the
+simulator, so both jitter figures come from the same computation.
+
+Run by bench/ros_bench.py (each process on the harness's own ROS_DOMAIN_ID, localhost discovery)::
+
+    python -m bench.ros_peer subscribe --samples N --out sub.json
+    python -m bench.ros_peer publish --samples N --rate-hz R [--paced] --out pub.json
+
+Both write a JSON of wall-clock times (``time.time()``, one clock for both processes) and counts.
+"""
+from __future__ import annotations
+
+import argparse
+import array
+import json
+import time
+from pathlib import Path
+
+import rclpy
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from excavator_ros.model.config import CYLINDER_NAMES, JOINT_NAMES
+from excavator_ros.nodes.common import POWER_TOTAL, SIMULATOR_STREAMS, STREAM_QOS, TOPICS, time_msg
+
+# JointState channel names per topic; every other stream carries no names.
+JOINT_STATE_NAMES: dict[str, tuple[str, ...]] = {
+    "joint_states": JOINT_NAMES,
+    "cylinder_states": CYLINDER_NAMES,
+    "cylinder_power": CYLINDER_NAMES + (POWER_TOTAL,),
+}
+# topic -> (type, JointState names or None): one message of each per state sample, as the simulator.
+STREAMED_TOPICS: dict[str, tuple[type, tuple[str, ...] | None]] = {
+    topic: (TOPICS[topic].msg_class, JOINT_STATE_NAMES.get(topic)) for topic in SIMULATOR_STREAMS}
+
+
+def message_template(msg_type: type, names: tuple[str, ...] | None) -> object:
+    """One message of ``msg_type``, built once per topic and refilled for every sample (the fastest way
+    rclpy publishes: no per-sample object construction)."""
+    if msg_type is Clock:
+        return Clock()
+    if msg_type is JointState:
+        msg = JointState(name=list(names))
+    elif msg_type is PoseStamped:
+        msg = PoseStamped()
+        msg.pose.orientation.w = 1.0
+    else:
+        msg = WrenchStamped()
+    msg.header.frame_id = "base_link"
+    return msg
+
+
+def fill(msg: object, sample: int, rate_hz: float) -> None:
+    """Refill ``msg`` for one sample as the simulator fills it: the sim-time stamp and the numbers."""
+    value = float(sample)
+    if isinstance(msg, Clock):
+        msg.clock = time_msg(sample / rate_hz)
+        return
+    msg.header.stamp = time_msg(sample / rate_hz)
+    if isinstance(msg, JointState):
+        values = array.array("d", [value] * len(msg.name))
+        msg.position = values
+        msg.velocity = values
+        msg.effort = values
+    elif isinstance(msg, PoseStamped):
+        msg.pose.position.x = value
+    else:
+        msg.wrench.force.x = value
+        msg.wrench.torque.y = value
+
+
+class PeerPublisher(Node):
+    """Publishes ``samples`` samples of every streamed topic once every topic has a subscriber."""
+
+    def __init__(self) -> None:
+        super().__init__("bench_peer_publisher")
+        self.pubs = {topic: (self.create_publisher(msg_type, topic, STREAM_QOS), message_template(msg_type, names))
+                     for topic, (msg_type, names) in STREAMED_TOPICS.items()}
+
+    def wait_for_subscribers(self, deadline_s: float) -> None:
+        end = time.monotonic() + deadline_s
+        while any(pub.get_subscription_count() < 1 for pub, _ in self.pubs.values()):
+            if time.monotonic() > end:
+                raise TimeoutError(f"no subscriber matched within {deadline_s} s")
+            time.sleep(0.01)
+
+    def publish_all(self, samples: int, rate_hz: float, paced: bool, ack_timeout_s: float) -> dict:
+        start = time.time()
+        start_monotonic = time.monotonic()
+        for sample in range(samples):
+            if paced:
+                time.sleep(max(0.0, start_monotonic + sample / rate_hz - time.monotonic()))
+            for pub, msg in self.pubs.values():
+                fill(msg, sample, rate_hz)
+                pub.publish(msg)
+        published = time.time()
+        acked = all(pub.wait_for_all_acked(rclpy.duration.Duration(seconds=ack_timeout_s))
+                    for pub, _ in self.pubs.values())
+        return {"start_wall_s": start, "published_wall_s": published, "acked_wall_s": time.time(),
+                "all_acked": acked, "published": samples * len(self.pubs)}
+
+
+class PeerSubscriber(Node):
+    """Counts raw messages on every streamed topic; done when ``expected`` have arrived."""
+
+    def __init__(self, expected: int, executor: object) -> None:
+        super().__init__("bench_peer_subscriber")
+        self.expected = expected
+        self.received = {topic: 0 for topic in STREAMED_TOPICS}
+        self.first_wall_s: float | None = None
+        self.last_wall_s: float | None = None
+        self.state_monotonic_s: list[float] = []
+        self.done = executor.create_future()
+        for topic, (msg_type, _) in STREAMED_TOPICS.items():
+            self.create_subscription(msg_type, topic, self._counter(topic), STREAM_QOS, raw=True)
+
+    def _counter(self, topic: str):
+        def on_message(_serialized: bytes) -> None:
+            now = time.time()
+            if self.first_wall_s is None:
+                self.first_wall_s = now
+            self.last_wall_s = now
+            if topic == "joint_states":
+                self.state_monotonic_s.append(time.monotonic())
+            self.received[topic] += 1
+            if sum(self.received.values()) >= self.expected and not self.done.done():
+                self.done.set_result(True)
+        return on_message
+
+
+def run_publisher(args: argparse.Namespace) -> dict:
+    node = PeerPublisher()
+    try:
+        node.wait_for_subscribers(args.deadline_s)
+        return node.publish_all(args.samples, args.rate_hz, args.paced, args.deadline_s)
+    finally:
+        node.destroy_node()
+
+
+def run_subscriber(args: argparse.Namespace) -> dict:
+    executor = EventsExecutor()
+    node = PeerSubscriber(args.samples * len(STREAMED_TOPICS), executor)
+    executor.add_node(node)
+    try:
+        executor.spin_until_future_complete(node.done, timeout_sec=args.deadline_s)
+        return {"received": node.received, "first_wall_s": node.first_wall_s,
+                "last_wall_s": node.last_wall_s, "state_monotonic_s": node.state_monotonic_s,
+                "complete": node.done.done()}
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("role", choices=("publish", "subscribe"))
+    parser.add_argument("--samples", type=int, required=True, help="state samples (messages per topic)")
+    parser.add_argument("--rate-hz", type=float, default=1000.0, help="state rate for the sim-time stamps")
+    parser.add_argument("--paced", action="store_true", help="publish at --rate-hz by the wall clock")
+    parser.add_argument("--deadline-s", type=float, default=120.0, help="give up waiting after this")
+    parser.add_argument("--out", type=Path, required=True, help="JSON written at the end")
+    args = parser.parse_args(argv)
+    rclpy.init()
+    result: dict = {}
+    try:
+        result = run_publisher(args) if args.role == "publish" else run_subscriber(args)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        result = {"interrupted": True}
+    finally:
+        rclpy.try_shutdown()
+        args.out.write_text(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,243 @@
+"""Newton-Euler dynamics of the arm (paper eqs. 1-3), cylinder and pin forces, pressures, power (eqs. 5-6).
+
+Two interchangeable backends compute the same quantities:
+
+``backend="pinocchio"``
+    Pinocchio's recursive Newton-Euler algorithm on the URDF, one sample at a time: the forward pass is
+    eq. (1) (velocities and accelerations from boom to bucket, with the stick's own angular velocity in the
+    last term, NOTES.md), eq. (2) gives each body's inertial wrench and the backward pass is the balance
+    eq. (3). ``data.f[joint]`` is then the spatial force the parent transmits to the child *subtree* through
+    the joint, in the joint's local frame about the joint origin; it includes the actuation.
+``backend="vectorized"`` (default)
+    The same quantities over a whole trajectory at once: joint torques and centre-of-mass accelerations from
+    the lambdified Kane equations (``kane``), and the transmitted forces from the planar balance of eq. (3)
+    summed from the bucket down: ``f_C = m3 (a3 - g) - F_tip - m_p g``, ``f_B = f_C + m2 (a2 - g)``,
+    ``f_A = f_B + m1 (a1 - g)``, with the transmitted moment about each pin equal to its joint torque.
+
+Cylinders. ``tau = J_c^T F`` with ``J_c = dc/dq`` (ideal, frictionless cylinders, virtual work); the
+forces follow by solving that 3x3 system. A cylinder pushing with ``F > 0`` acts on its ``to`` body with
+``F (P_to - P_from) / c`` at ``P_to`` and on its ``from`` body with the opposite force at ``P_from``.
+
+Pins. The pin of joint ``i`` carries the transmitted wrench minus every cylinder force that crosses the cut
+at joint ``i`` (one end in the child subtree, the other not), taken on its subtree end: pin A = f(boom_joint)
+- boom cylinder on the boom; pin B = f(stick_joint) - stick cylinder on the stick - bucket cylinder on the
+bucket (it runs boom -> bucket, so it crosses cut B); pin C = f(bucket_joint) - bucket cylinder on the
+bucket. Pin wrenches are reported on the child body at its pin, in base_link axes
+``[fx, fy, fz, mx, my, mz]`` (moment about the pin); a pin carries no moment about its axis.
+
+External loads: a tip force ``(..., 2)`` [Fx, Fz] on the bucket at ``bucket_tip`` and the material weight
+``payload_mass * g`` at config ``bucket.payload_centroid_xz_m`` (bucket frame; its inertia is neglected).
+For Pinocchio they enter as ``fext`` (``pinocchio.StdVec_Force``, one force per joint in that joint's
+local frame about its origin).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio
+from scipy.integrate import cumulative_trapezoid
+
+from excavator_ros.model import cylinders, kane, kinematics
+from excavator_ros.model.config import BODY_NAMES
+
+PIN_NAMES: tuple[str, str, str] = ("A", "B", "C")
+BACKENDS: tuple[str, str] = ("vectorized", "pinocchio")
+
+
+@dataclass(frozen=True)
+class NEResult:
+    """Inverse dynamics of a batch: ``tau`` (N, 3) N m, ``cylinder_force`` (N, 3) N (positive pushing),
+    ``pin_force`` {"A", "B", "C"} -> (N, 6) wrench on the child body at its pin, base_link axes."""
+
+    tau: np.ndarray
+    cylinder_force: np.ndarray
+    pin_force: dict[str, np.ndarray]
+
+
+# ---------------------------------------------------------------------------------------------- inputs
+def _batch(q, qd, qdd=None) -> tuple[np.ndarray, ...]:
+    """Broadcast joint arrays to a common (N, 3) batch."""
+    arrays = [np.asarray(a, dtype=float) for a in (q, qd, qdd) if a is not None]
+    shape = np.broadcast_shapes(*(a.shape for a in arrays))
+    return tuple(np.broadcast_to(a, shape).reshape(-1, 3) for a in arrays)
+
+
+def _loads(n: int, tip_force, payload_mass) -> tuple[np.ndarray, np.ndarray]:
+    """Tip force (n, 2) and payload mass (n,), zero when None."""
+    force = np.zeros((n, 2)) if tip_force is None else np.broadcast_to(np.asarray(tip_force, float), (n, 2))
+    mass = np.zeros(n) if payload_mass is None else np.broadcast_to(np.asarray(payload_mass, float), (n,))
+    return force, mass
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in BACKENDS:
+        raise ValueError(f"backend = {backend!r}: unknown: choose one of {', '.join(BACKENDS)}")
+
+
+def _planar_wrench(force_xz: np.ndarray, lever_xz: np.ndarray) -> np.ndarray:
+    """(..., 6) base_link wrench of a planar force ``[Fx, Fz]`` acting at ``lever_xz`` from the moment point."""
+    fx, fz = force_xz[..., 0], force_xz[..., 1]
+    my = lever_xz[..., 1] * fx - lever_xz[..., 0] * fz
+    zero = np.zeros_like(fx)
+    return np.stack((fx, zero, fz, zero, my, zero), axis=-1)
+
+
+# ----------------------------------------------------------------------------------------- cylinders
+def cylinder_forces(arm, q, tau) -> np.ndarray:
+    """Cylinder forces ``F`` (..., 3) with ``J_c(q)^T F = tau`` (ideal cylinders)."""
+    jac_t = np.swapaxes(cylinders.jacobian(arm, q), -1, -2)
+    return np.linalg.solve(jac_t, np.asarray(tau, dtype=float)[..., None])[..., 0]
+
+
+def joint_torques(arm, q, cylinder_force) -> np.ndarray:
+    """Generalised torques ``tau = J_c(q)^T F`` (..., 3) of the cylinder forces."""
+    return np.einsum("...ij,...i->...j", cylinders.jacobian(arm, q), np.asarray(cylinder_force, dtype=float))
+
+
+def crossing_cylinder_wrenches(arm, q, cylinder_force) -> np.ndarray:
+    """Wrench (N, 3, 6) on the child subtree of each joint from the cylinders crossing that joint's cut,
+    base_link axes, moment about the joint's pin."""
+    q = np.asarray(q, dtype=float).reshape(-1, 3)
+    force = np.asarray(cylinder_force, dtype=float).reshape(-1, 3)
+    pins = kinematics.joint_origins(arm, q)
+    mounts = cylinders.mount_points(arm, q)
+    out = np.zeros((q.shape[0], 3, 6))
+    for k, (name, spec) in enumerate(zip(arm.cylinder_names, arm.cylinder_specs)):
+        p_from, p_to = (np.asarray(p, dtype=float).reshape(-1, 2) for p in mounts[name])
+        axis = p_to - p_from
+        push = force[:, k, None] * axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+        ends = ((BODY_NAMES.index(spec.from_.body), p_from, -push), (BODY_NAMES.index(spec.to.body), p_to, push))
+        for joint in range(3):                       # subtree of joint j = bodies j+1.. (base = 0)
+            inside = [(point, f) for body, point, f in ends if body > joint]
+            if len(inside) == 1:
+                point, f = inside[0]
+                out[:, joint] += _planar_wrench(f, point - pins[:, joint])
+    return out
+
+
+# ------------------------------------------------------------------------------------ external loads
+def external_forces(arm, tip_force=None, payload_mass: float = 0.0) -> pinocchio.StdVec_Force:
+    """Pinocchio ``fext`` for one sample: the tip force and payload weight on the bucket joint, in its local
+    frame about its origin. Uses ``arm.data.oMi``: call ``pinocchio.forwardKinematics`` at ``q`` first."""
+    model, data = arm.model, arm.data
+    fext = pinocchio.StdVec_Force()
+    for _ in range(model.njoints):
+        fext.append(pinocchio.Force.Zero())
+    bucket = arm.joint_ids[2]
+    rotation = data.oMi[bucket].rotation
+    tip_local = model.frames[arm.tip_frame_id].placement.translation
+    xp, zp = arm.cfg.bucket.payload_centroid_xz_m
+    tip = np.zeros(2) if tip_force is None else np.asarray(tip_force, dtype=float)
+    total = pinocchio.Force.Zero()
+    for point, world in ((tip_local, np.array([tip[0], 0.0, tip[1]])),
+                         (np.array([xp, 0.0, zp]), np.array([0.0, 0.0, -payload_mass * arm.cfg.gravity_m_s2]))):
+        local = rotation.T @ world
+        total += pinocchio.Force(local, np.cross(point, local))
+    fext[bucket] = total
+    return fext
+
+
+# --------------------------------------------------------------------------------- inverse dynamics
+def _inverse_pinocchio(arm, q, qd, qdd, tip_force, payload_mass) -> tuple[np.ndarray, np.ndarray]:
+    """Torques (N, 3) and transmitted wrenches (N, 3, 6) (base_link axes, about each pin) by RNEA."""
+    model, data = arm.model, arm.data
+    n = q.shape[0]
+    tau = np.empty((n, 3))
+    transmitted = np.empty((n, 3, 6))
+    for k in range(n):
+        pinocchio.forwardKinematics(model, data, q[k])
+        fext = external_forces(arm, tip_force[k], float(payload_mass[k]))
+        tau[k] = pinocchio.rnea(model, data, q[k], qd[k], qdd[k], fext)
+        for j, jid in enumerate(arm.joint_ids):
+            rotation = data.oMi[jid].rotation
+            transmitted[k, j, :3] = rotation @ data.f[jid].linear
+            transmitted[k, j, 3:] = rotation @ data.f[jid].angular
+    return tau, transmitted
+
+
+def _inverse_vectorized(arm, q, qd, qdd, tip_force, payload_mass) -> tuple[np.ndarray, np.ndarray]:
+    """Torques (N, 3) and transmitted wrenches (N, 3, 6) from Kane's equations and the planar eq. (3)."""
+    params = kane.KaneParameters.from_arm(arm)
+    tau, com_acc = kane.inverse_dynamics_with_accelerations(params, q, qd, qdd, tip_force, payload_mass)
+    gravity = np.array([0.0, -params.gravity])
+    masses = np.asarray(params.masses)
+    body_force = masses[:, None] * (com_acc - gravity)                      # m_k (a_k - g), (N, 3, 2)
+    body_force[:, 2] -= tip_force + payload_mass[:, None] * gravity         # loads on the bucket
+    subtree = np.cumsum(body_force[:, ::-1], axis=1)[:, ::-1]               # f_A, f_B, f_C
+    transmitted = np.zeros(q.shape[:1] + (3, 6))
+    transmitted[..., 0] = subtree[..., 0]
+    transmitted[..., 2] = subtree[..., 1]
+    transmitted[..., 4] = -tau                                              # joint axis is -y
+    return tau, transmitted
+
+
+def inverse_dynamics(arm, q, qd, qdd, tip_force=None, payload_mass=None, backend: str = "vectorized"
+                     ) -> NEResult:
+    """Joint torques, cylinder forces and pin wrenches A, B, C for a batch (N, 3) (or one sample (3,),
+    returned as N = 1). ``tip_force`` (N, 2) / (2,) on the bucket tip, ``payload_mass`` (N,) / scalar."""
+    _check_backend(backend)
+    q, qd, qdd = _batch(q, qd, qdd)
+    tip, payload = _loads(q.shape[0], tip_force, payload_mass)
+    solve = _inverse_vectorized if backend == "vectorized" else _inverse_pinocchio
+    tau, transmitted = solve(arm, q, qd, qdd, tip, payload)
+    force = cylinder_forces(arm, q, tau)
+    pins = transmitted - crossing_cylinder_wrenches(arm, q, force)
+    return NEResult(tau=tau, cylinder_force=force, pin_force={name: pins[:, k] for k, name in enumerate(PIN_NAMES)})
+
+
+# --------------------------------------------------------------------------------- forward dynamics
+def forward_dynamics(arm, q, qd, cylinder_force, tip_force=None, payload_mass=None, backend: str = "pinocchio"
+                     ) -> np.ndarray:
+    """Joint accelerations (N, 3) under cylinder forces ``F`` (``tau = J_c^T F``) and the loads.
+
+    ``backend="pinocchio"`` (default, fastest for the single samples of a time-stepper) runs
+    ``pinocchio.aba`` per sample; ``"vectorized"`` solves Kane's ``M qdd = tau - h`` for the whole batch.
+    """
+    _check_backend(backend)
+    q, qd, cylinder_force = _batch(q, qd, cylinder_force)
+    tip, payload = _loads(q.shape[0], tip_force, payload_mass)
+    tau = joint_torques(arm, q, cylinder_force)
+    if backend == "vectorized":
+        return kane.forward_dynamics(kane.KaneParameters.from_arm(arm), q, qd, tau, tip, payload)
+    model, data = arm.model, arm.data
+    qdd = np.empty_like(q)
+    for k in range(q.shape[0]):
+        pinocchio.forwardKinematics(model, data, q[k])
+        qdd[k] = pinocchio.aba(model, data, q[k], qd[k], tau[k], external_forces(arm, tip[k], float(payload[k])))
+    return qdd
+
+
+def mechanical_energy(arm, q, qd) -> tuple[np.ndarray, np.ndarray]:
+    """Kinetic and potential energy (N,) J of the arm (Pinocchio), potential from base_link z = 0."""
+    q, qd = _batch(q, qd)
+    kinetic = np.array([pinocchio.computeKineticEnergy(arm.model, arm.data, qk, vk) for qk, vk in zip(q, qd)])
+    potential = np.array([pinocchio.computePotentialEnergy(arm.model, arm.data, qk) for qk in q])
+    return kinetic, potential
+
+
+# ---------------------------------------------------------------------------- pressures, power, energy
+def chamber_pressures(arm, cylinder_force) -> np.ndarray:
+    """Pressure (..., 3) Pa in the working chamber: head side ``F / A_head`` when pushing, annulus
+    ``-F / A_rod`` when pulling; ``count`` identical cylinders share the force."""
+    force = np.asarray(cylinder_force, dtype=float)
+    specs = arm.cylinder_specs
+    head = np.array([s.count * np.pi / 4.0 * s.bore_m ** 2 for s in specs])
+    annulus = np.array([s.count * np.pi / 4.0 * (s.bore_m ** 2 - s.rod_m ** 2) for s in specs])
+    return np.where(force >= 0.0, force / head, -force / annulus)
+
+
+def power(cylinder_force, cylinder_rate) -> np.ndarray:
+    """Hydraulic power per cylinder ``|F c_dot|`` (..., 3) W, eq. (5)."""
+    return np.abs(np.asarray(cylinder_force, dtype=float) * np.asarray(cylinder_rate, dtype=float))
+
+
+def total_power(cylinder_power) -> np.ndarray:
+    """Total power (...) W, eq. (6): the sum over the three cylinders."""
+    return np.sum(cylinder_power, axis=-1)
+
+
+def energy(t, power_series) -> np.ndarray:
+    """Cumulative trapezoid ``int P dt`` along the time axis 0 (J), starting at 0."""
+    return cumulative_trapezoid(np.asarray(power_series, dtype=float), np.asarray(t, dtype=float), axis=0,
+                                initial=0.0)

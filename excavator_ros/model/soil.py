@@ -1,0 +1,178 @@
+"""Digging resistance of the muck pile: Alekseeva's eq. (4), its direction, and the material held.
+
+Eq. (4) (Alekseeva et al. 1985, as printed in the paper)::
+
+    F_r = k_p [ k_s b h  +  mu N  +  eps (1 + V_s / V_b) b h sum_i dx_i ]
+              `cutting'   `friction'  `filling'
+
+* ``h``: current cut thickness = depth of the tip beneath the muck-pile face, normal to the face
+  (``trajectories.depth_beneath_face``; 0 outside the pile). The tip is *in the pile* when ``h > 0``.
+* ``V_s``: volume cut so far = ``b`` x the area between the face and the tip path travelled so far
+  (``trajectories.cut_area``, a trapezoid of ``h ds`` along the face). Material already cut stays cut:
+  ``V_s`` is the running maximum of that area times ``b``, so it never decreases (a path that backs
+  along the face and advances again does not count the same strip twice).
+* ``sum_i dx_i``: cumulative horizontal travel ``|dx|`` of the tip over the path segments that touch the
+  pile (at least one end with ``h > 0``).
+* ``V_b``: bucket capacity, ``b``: bucket width (config ``bucket``); ``k_p, k_s, mu, N, eps``: the active
+  soil set (config ``soil``; Table 2 by default). Units: ``k_s`` Pa, ``N`` N, ``eps`` N/m^3, so every term
+  is in N. Outside the pile ``F_r = 0`` (no contact, so no friction term either).
+
+Direction (Figure 3). The bucket bottom plane has the angle ``beta = phi + theta_b`` from base_link x
+(``phi = theta1 + theta2 + theta3``, ``theta_b`` = config ``bucket.bottom_angle_rad``); the bucket advances
+along it. ``F_r`` acts on the bucket at the tip *against* that direction::
+
+    force_xz = -F_r [cos beta, sin beta] = -F_t e_t - F_n e_n
+
+with the path tangent ``e_t = [cos th_dg, sin th_dg]`` (digging angle ``th_dg`` = angle of the tip
+velocity against the horizontal), the path normal ``e_n = [-sin th_dg, cos th_dg]`` (``e_t`` turned by +90
+deg, toward +z when digging forward) and so ``F_t = F_r cos(beta - th_dg)`` (tangential resistance, > 0
+opposing the motion when the bucket advances along its bottom), ``F_n = F_r sin(beta - th_dg)``. When the
+tip is at rest ``th_dg`` is taken as ``beta`` (all resistance tangential).
+
+The material held, ``m = rho V_s`` (config ``material.density_kg_m3``), is a weight at
+``bucket.payload_centroid_xz_m`` in the bucket frame (applied by ``dynamics``).
+
+Magnitude. Table 2 taken literally in SI (``k_s = 5.5 Pa``, ``eps = 55 N/m^3``) gives a resistance of only
+hundreds of newtons for the paper's paths (the filling term dominates), tiny next to the arm's weight of
+about 1 MN; config ``soil.sets.table2_kilo`` reads the table in kilo-units.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from excavator_ros.model.trajectories import cut_area, depth_beneath_face
+
+
+@dataclass(frozen=True)
+class SoilLoad:
+    """Eq. (4) along a path: every array has the path's leading shape ``(N,)`` (force ``(N, 2)``).
+
+    ``force_xz`` acts on the bucket at its tip, base_link [x, z] (N). ``cutting``, ``friction``, ``filling``
+    are the three terms of eq. (4) each multiplied by ``k_p``, so ``resistance = cutting + friction +
+    filling``. ``tangential`` / ``normal`` are ``F_t`` / ``F_n`` (module docstring).
+    """
+
+    t: np.ndarray
+    force_xz: np.ndarray
+    resistance: np.ndarray
+    tangential: np.ndarray
+    normal: np.ndarray
+    digging_angle: np.ndarray
+    bottom_angle: np.ndarray
+    depth: np.ndarray
+    cut_volume: np.ndarray
+    horizontal_travel: np.ndarray
+    payload_mass: np.ndarray
+    cutting: np.ndarray
+    friction: np.ndarray
+    filling: np.ndarray
+
+
+@dataclass(frozen=True)
+class _History:
+    """What eq. (4) remembers between samples: the last sample and the cumulative quantities."""
+
+    xz: np.ndarray              # (2,) last tip point
+    depth: float                # its depth beneath the face
+    area: float                 # signed cut area so far (trajectories.cut_area)
+    cut_volume: float           # V_s so far (never decreasing)
+    horizontal_travel: float    # sum |dx| inside the pile so far
+
+
+def _soil_set(cfg, soil_set: str | None):
+    """The named soil set (default: config soil.active); ValueError naming the set when unknown."""
+    name = cfg.soil.active if soil_set is None else soil_set
+    if name not in cfg.soil.sets:
+        raise ValueError(f"soil set {name!r}: unknown: choose one of {', '.join(cfg.soil.sets)}")
+    return cfg.soil.sets[name]
+
+
+def _accumulate(cfg, tip_xz: np.ndarray, history: _History | None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Depth h, signed cut area, cut volume V_s and horizontal travel at the samples ``tip_xz`` (N, 2)
+    following ``history`` (None: the first sample starts the path, nothing cut yet)."""
+    depth = depth_beneath_face(cfg, tip_xz)
+    if history is None:
+        history = _History(xz=tip_xz[0], depth=float(depth[0]), area=0.0, cut_volume=0.0, horizontal_travel=0.0)
+    points = np.concatenate((history.xz[None, :], tip_xz), axis=0)
+    depths = np.concatenate(([history.depth], depth))
+    area = history.area + cut_area(cfg, points)[1:]
+    touches = (depths[1:] > 0.0) | (depths[:-1] > 0.0)
+    travel = history.horizontal_travel + np.cumsum(np.where(touches, np.abs(np.diff(points[:, 0])), 0.0))
+    volume = np.maximum(history.cut_volume, cfg.bucket.width_m * np.maximum.accumulate(area))
+    return depth, area, volume, travel
+
+
+def _eq4(cfg, soil, t, tip_vel, phi, depth, volume, travel) -> SoilLoad:
+    """Eq. (4), its direction and the payload, from the per-sample state (all arrays of shape (N,))."""
+    width = cfg.bucket.width_m
+    inside = depth > 0.0
+    cutting = soil.k_p * soil.k_s_Pa * width * depth
+    friction = np.where(inside, soil.k_p * soil.mu * soil.N_N, 0.0)
+    filling = soil.k_p * soil.epsilon_N_m3 * (1.0 + volume / cfg.bucket.capacity_m3) * width * depth * travel
+    resistance = cutting + friction + filling
+    bottom = np.asarray(phi, dtype=float) + cfg.bucket.bottom_angle_rad
+    speed = np.hypot(tip_vel[:, 0], tip_vel[:, 1])
+    digging = np.where(speed > 0.0, np.arctan2(tip_vel[:, 1], tip_vel[:, 0]), bottom)
+    force = -resistance[:, None] * np.stack((np.cos(bottom), np.sin(bottom)), axis=-1)
+    return SoilLoad(t=t, force_xz=force, resistance=resistance,
+                    tangential=resistance * np.cos(bottom - digging), normal=resistance * np.sin(bottom - digging),
+                    digging_angle=digging, bottom_angle=bottom, depth=depth, cut_volume=volume,
+                    horizontal_travel=travel, payload_mass=cfg.material.density_kg_m3 * volume,
+                    cutting=cutting, friction=friction, filling=filling)
+
+
+def _as_samples(t, tip_xz, tip_vel, phi) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Float arrays t (N,), tip_xz (N, 2), tip_vel (N, 2), phi (N,); ValueError naming a bad input."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    tip_xz = np.asarray(tip_xz, dtype=float).reshape(-1, 2)
+    tip_vel = np.asarray(tip_vel, dtype=float).reshape(-1, 2)
+    phi = np.atleast_1d(np.asarray(phi, dtype=float))
+    n = t.shape[0]
+    for name, value, shape in (("tip_xz", tip_xz, (n, 2)), ("tip_vel", tip_vel, (n, 2)), ("phi", phi, (n,))):
+        if value.shape != shape:
+            raise ValueError(f"{name} has shape {value.shape}: must be {shape} to match t")
+        bad = np.flatnonzero(~np.isfinite(value.reshape(n, -1)).all(axis=1))
+        if bad.size:
+            raise ValueError(f"{name}[{bad[0]}] = {value[bad[0]]}: must be finite")
+    return t, tip_xz, tip_vel, phi
+
+
+def resistance(cfg, t, tip_xz, tip_vel, phi, soil_set: str | None = None) -> SoilLoad:
+    """Eq. (4) along a whole tip path at once: times ``t`` (N,), tip points ``tip_xz`` (N, 2) and
+    velocities ``tip_vel`` (N, 2) in base_link, bucket angle ``phi`` (N,). The first sample starts the
+    path (nothing cut yet). ``soil_set`` names a config soil set (default ``soil.active``)."""
+    t, tip_xz, tip_vel, phi = _as_samples(t, tip_xz, tip_vel, phi)
+    depth, _, volume, travel = _accumulate(cfg, tip_xz, None)
+    return _eq4(cfg, _soil_set(cfg, soil_set), t, tip_vel, phi, depth, volume, travel)
+
+
+class SoilState:
+    """Eq. (4) step by step (the force condition): the same rules as ``resistance`` on one sample at a time.
+
+    ``peek`` evaluates a candidate sample without remembering it (Runge-Kutta stages); ``step`` evaluates
+    and commits it. A path fed sample by sample through ``step`` gives exactly ``resistance`` of the path.
+    """
+
+    def __init__(self, cfg, soil_set: str | None = None):
+        self.cfg = cfg
+        self.soil = _soil_set(cfg, soil_set)
+        self.history: _History | None = None
+
+    def _evaluate(self, t: float, tip_xz, tip_vel, phi) -> tuple[SoilLoad, _History]:
+        t_a, xz_a, vel_a, phi_a = _as_samples(t, tip_xz, tip_vel, phi)
+        depth, area, volume, travel = _accumulate(self.cfg, xz_a, self.history)
+        load = _eq4(self.cfg, self.soil, t_a, vel_a, phi_a, depth, volume, travel)
+        return load, _History(xz=xz_a[-1].copy(), depth=float(depth[-1]), area=float(area[-1]),
+                              cut_volume=float(volume[-1]), horizontal_travel=float(travel[-1]))
+
+    def peek(self, t: float, tip_xz, tip_vel, phi) -> SoilLoad:
+        """Eq. (4) at one sample (arrays of length 1) as if it followed the committed history."""
+        return self._evaluate(t, tip_xz, tip_vel, phi)[0]
+
+    def step(self, t: float, tip_xz, tip_vel, phi) -> SoilLoad:
+        """Eq. (4) at one sample, which then becomes part of the history."""
+        load, self.history = self._evaluate(t, tip_xz, tip_vel, phi)
+        return load

@@ -1,0 +1,146 @@
+"""bag_recorder: records topics of the excavator graph into a rosbag2 bag (rosbags, format version 9).
+
+Subscriptions are raw (``create_subscription(..., raw=True)``): CDR bytes go to the bag untouched, nothing
+is deserialised in the hot path. QoS: reliable + keep_all for streams (no sample lost, the publisher is
+back-pressured), reliable + transient_local for the latched topics (robot_description, bucket_tip_path,
+cylinder_trajectory, force_command, run_status). Topics of the contract table have known types; any other
+name in ``topics`` is subscribed as soon as it appears in the graph with its advertised type.
+
+Bag time stamps are sim time and deterministic: for a message whose CDR starts with a time stamp (every
+``std_msgs/Header`` message and ``rosgraph_msgs/Clock``) the stamp is read from the bytes; other messages
+(std_msgs/String) get the node's clock (``use_sim_time`` = the simulator's /clock). Topic names in the bag
+are the resolved names (``/joint_states``, or ``/ex1/joint_states`` in namespace ``/ex1``).
+
+Crash survival: the open MCAP chunk is written out every ``flush_period_s`` (sqlite3: committed), so a
+SIGKILL loses at most that much; ``excavator bag-repair DIR`` (:func:`excavator_ros.io.bags.repair`) then
+rebuilds the summary and metadata.yaml. An existing bag path is refused (error logged, exit code 1).
+
+Readiness: once every subscription exists the node publishes ``recorder_status`` (transient_local JSON:
+``{"state": "recording", "bag": ..., "topics": [...], "counts": {topic: n}}``), then again whenever counts
+changed, every ``status_period_s``. The launcher (excavator_ros.cli.graph) waits for it before it starts
+the simulator; the simulator waits for matched subscribers (``wait_for_subscribers``) before it streams.
+"""
+from __future__ import annotations
+
+import json
+from datetime import datetime
+from pathlib import Path
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from excavator_ros.io.bags import STORAGES, BagError, BagWriter, cdr_leading_time_ns, leads_with_time
+from excavator_ros.nodes.common import (
+    RECORDED_BY_DEFAULT,
+    TOPICS,
+    Param,
+    SetupError,
+    TopicSpec,
+    declare,
+    json_status,
+    run_node,
+)
+
+NODE_NAME = "bag_recorder"
+DESCRIPTION = __doc__.split("\n\n")[0]
+PARAMS = (
+    Param("bag_path", "", "Bag folder to create (must not exist). Empty: rosbag2_<date>-<time> in the "
+          "working directory."),
+    Param("storage", "mcap", "Storage plugin.", choices=tuple(STORAGES)),
+    Param("topics", list(RECORDED_BY_DEFAULT), "Topics to record (relative names follow the namespace)."),
+    Param("flush_period_s", 0.5, "Write the open chunk to disk at least this often (s): the most a SIGKILL "
+          "loses.", range=(0.01, 60.0)),
+    Param("status_period_s", 0.2, "Period of recorder_status updates and graph polling for topics of "
+          "unknown type (s).", range=(0.01, 60.0)),
+    Param("metadata_json", "", "JSON object stored in the bag's custom_data (one entry per key; "
+          "non-string values JSON-encoded), e.g. the run's profile, duration and condition."),
+)
+
+
+def custom_data_from_json(text: str) -> dict[str, str]:
+    """custom_data entries of the ``metadata_json`` parameter; SetupError if it is not a JSON object."""
+    if not text:
+        return {}
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SetupError(f"parameter metadata_json = {text!r}: not valid JSON ({exc.msg})") from None
+    if not isinstance(data, dict):
+        raise SetupError(f"parameter metadata_json = {text!r}: must be a JSON object")
+    return {str(k): v if isinstance(v, str) else json.dumps(v) for k, v in data.items()}
+
+
+class BagRecorder(Node):
+    """Raw, crash-tolerant recorder of the configured topics."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        p = declare(self, PARAMS)
+        bag_path = Path(p["bag_path"] or datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
+        try:
+            self.writer = BagWriter(bag_path, p["storage"], custom_data_from_json(p["metadata_json"]))
+        except BagError as exc:
+            raise SetupError(f"parameter bag_path: {exc}") from None
+        self.bag_path = bag_path
+        self._known = {self.resolve_topic_name(name): spec for name, spec in TOPICS.items()}
+        self._pending = []      # resolved names of topics whose type is not known yet
+        self._subscriptions = []
+        for name in dict.fromkeys(p["topics"]):
+            resolved = self.resolve_topic_name(name)
+            if resolved in self._known:
+                self._record(resolved, self._known[resolved])
+            else:
+                self._pending.append(resolved)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._status_pub = self.create_publisher(String, "recorder_status", TOPICS["recorder_status"].qos)
+        self._last_counts = None
+        self.create_timer(p["flush_period_s"], self.writer.flush, clock=steady)
+        self.create_timer(p["status_period_s"], self._tick, clock=steady)
+        self._publish_status()
+        self.get_logger().info(f"recording {len(self.writer.counts)} topics into {bag_path}"
+                               + (f", waiting for the type of {self._pending}" if self._pending else ""))
+
+    def _record(self, resolved: str, spec: TopicSpec) -> None:
+        self.writer.add_topic(resolved, spec.msgtype, [spec.bag_qos])
+        stamped = leads_with_time(spec.msgtype)
+        write = self.writer.write
+        clock = self.get_clock()
+
+        def on_message(data: bytes) -> None:
+            write(resolved, cdr_leading_time_ns(data) if stamped else clock.now().nanoseconds, data)
+
+        self._subscriptions.append(self.create_subscription(spec.msg_class, resolved, on_message, spec.qos,
+                                                            raw=True))
+
+    def _tick(self) -> None:
+        if self._pending:
+            advertised = dict(self.get_topic_names_and_types())
+            for resolved in [t for t in self._pending if t in advertised]:
+                self._pending.remove(resolved)
+                self._record(resolved, TopicSpec(resolved, advertised[resolved][0], latched=False))
+                self.get_logger().info(f"recording {resolved} ({advertised[resolved][0]})")
+        self._publish_status()
+
+    def _publish_status(self) -> None:
+        counts = dict(self.writer.counts)
+        if counts == self._last_counts:
+            return
+        self._last_counts = counts
+        self._status_pub.publish(String(data=json_status(state="recording", bag=str(self.bag_path),
+                                                         topics=sorted(counts), pending=self._pending,
+                                                         counts=counts)))
+
+    def destroy_node(self) -> None:
+        """Close the bag (summary + metadata.yaml) before the node goes."""
+        self.writer.close()
+        self.get_logger().info(f"closed {self.bag_path}: {sum(self.writer.counts.values())} messages")
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run_node(NODE_NAME, __doc__, PARAMS, BagRecorder, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

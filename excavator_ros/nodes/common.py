@@ -1,0 +1,395 @@
+"""What every excavator_ros node shares: topic table and QoS, parameters, message builders and
+validators, the executor and the ``main()`` shape.
+
+Topics (docs/architecture.md, docs/topics.md) are relative names, so ``--ros-args -r __ns:=/ex1`` moves the
+whole graph; only ``/clock`` is absolute. QoS: every publisher is reliable (never best effort); latched
+topics are ``transient_local`` depth 1 and must be probed with transient_local subscriptions; streams are
+``keep_all`` so a slow subscriber back-pressures the publisher instead of losing samples.
+
+Poses carry the bucket angle ``phi = theta1 + theta2 + theta3`` as a rotation by ``phi`` about
+``(0, -1, 0)`` (contract, "Conventions"): quaternion ``[x, y, z, w] = [0, -sin(phi/2), 0, cos(phi/2)]``.
+
+Validators turn a received message into float64 arrays or raise :class:`MessageError` (a ValueError) whose
+message names the topic, the field and the offending index/value, e.g.
+``cylinder_trajectory.points[3].positions[1] = nan: must be finite``. The nodes log it, drop the message
+and keep their last valid state.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from importlib import import_module
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Duration as DurationMsg
+from builtin_interfaces.msg import Time as TimeMsg
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from excavator_ros.io.bags import qos_profile as bag_qos_profile
+from excavator_ros.model.arm import PLANAR_TOLERANCE
+from excavator_ros.model.trajectories import TipPath, check_samples
+
+BASE_FRAME = "base_link"
+#: |q| may differ from 1 by this much (float32 round trips of a foreign publisher), beyond: rejected.
+QUATERNION_NORM_TOLERANCE = 1e-6
+
+LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STREAM_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+
+class MessageError(ValueError):
+    """A received message that is rejected; the message names topic, field, index and value."""
+
+
+class SetupError(ValueError):
+    """A node cannot start (bad parameter, unreadable file); logged as one line, exit code 1."""
+
+
+# ------------------------------------------------------------------------------------------- topics
+@dataclass(frozen=True)
+class TopicSpec:
+    """One row of the contract's topic table."""
+
+    name: str
+    msgtype: str        # "sensor_msgs/msg/JointState"
+    latched: bool
+
+    @cached_property
+    def msg_class(self) -> type:
+        package, _, name = self.msgtype.split("/")
+        return getattr(import_module(f"{package}.msg"), name)
+
+    @property
+    def qos(self) -> QoSProfile:
+        return LATCHED_QOS if self.latched else STREAM_QOS
+
+    @property
+    def bag_qos(self):
+        """The same QoS as a rosbags record (stored with the topic in a bag)."""
+        qos = self.qos
+        return bag_qos_profile(qos.history.name, qos.depth, qos.reliability.name, qos.durability.name)
+
+
+def _topics(*rows: tuple[str, str, bool]) -> dict[str, TopicSpec]:
+    return {name: TopicSpec(name, msgtype, latched) for name, msgtype, latched in rows}
+
+
+TOPICS: dict[str, TopicSpec] = _topics(
+    ("robot_description", "std_msgs/msg/String", True),
+    ("bucket_tip_path", "nav_msgs/msg/Path", True),
+    ("cylinder_trajectory", "trajectory_msgs/msg/JointTrajectory", True),
+    ("force_command", "trajectory_msgs/msg/JointTrajectory", True),
+    ("/clock", "rosgraph_msgs/msg/Clock", False),
+    ("joint_states", "sensor_msgs/msg/JointState", False),
+    ("cylinder_states", "sensor_msgs/msg/JointState", False),
+    ("cylinder_power", "sensor_msgs/msg/JointState", False),
+    ("bucket_tip", "geometry_msgs/msg/PoseStamped", False),
+    ("digging_force", "geometry_msgs/msg/WrenchStamped", False),
+    ("bucket_load", "geometry_msgs/msg/WrenchStamped", False),
+    ("pin_forces/a", "geometry_msgs/msg/WrenchStamped", False),
+    ("pin_forces/b", "geometry_msgs/msg/WrenchStamped", False),
+    ("pin_forces/c", "geometry_msgs/msg/WrenchStamped", False),
+    ("run_status", "std_msgs/msg/String", True),
+    ("recorder_status", "std_msgs/msg/String", True),
+)
+#: The per-sample streams of the simulator (each sample publishes one message on each, /clock first).
+SIMULATOR_STREAMS = ("/clock", "joint_states", "cylinder_states", "cylinder_power", "bucket_tip",
+                     "digging_force", "bucket_load", "pin_forces/a", "pin_forces/b", "pin_forces/c")
+#: What bag_recorder records unless its ``topics`` parameter says otherwise.
+RECORDED_BY_DEFAULT = ("robot_description", "bucket_tip_path", "cylinder_trajectory", "force_command",
+                       "run_status", *SIMULATOR_STREAMS)
+#: Name of the total channel of cylinder_power (after the cylinder names).
+POWER_TOTAL = "total"
+
+
+# --------------------------------------------------------------------------------------- parameters
+@dataclass(frozen=True)
+class Param:
+    """A node parameter: default (its type is the parameter type), description, optional range/choices."""
+
+    name: str
+    default: object
+    description: str
+    range: tuple[float, float] | None = None
+    choices: tuple[str, ...] = ()
+
+    def descriptor(self) -> ParameterDescriptor:
+        text = self.description + (f" One of: {', '.join(self.choices)}." if self.choices else "")
+        desc = ParameterDescriptor(name=self.name, description=text, read_only=True)
+        if self.range is not None and isinstance(self.default, float):
+            desc.floating_point_range = [FloatingPointRange(from_value=float(self.range[0]),
+                                                            to_value=float(self.range[1]), step=0.0)]
+        elif self.range is not None and isinstance(self.default, int):
+            desc.integer_range = [IntegerRange(from_value=int(self.range[0]), to_value=int(self.range[1]), step=1)]
+        return desc
+
+
+def declare(node: Node, params: Sequence[Param]) -> dict[str, object]:
+    """Declare ``params`` (read-only, with descriptors) and return their values; SetupError when a value
+    is out of its range or not one of its choices."""
+    values = {}
+    for p in params:
+        try:
+            values[p.name] = node.declare_parameter(p.name, p.default, p.descriptor()).value
+        except Exception as exc:   # rclpy raises InvalidParameterValueException / type errors
+            raise SetupError(f"parameter {p.name}: {' '.join(str(exc).split())}") from None
+        if p.choices and values[p.name] not in p.choices:
+            raise SetupError(f"parameter {p.name} = {values[p.name]!r}: must be one of {', '.join(p.choices)}")
+        if isinstance(values[p.name], float) and not math.isfinite(values[p.name]):
+            raise SetupError(f"parameter {p.name} = {values[p.name]}: must be finite")
+    return values
+
+
+# ------------------------------------------------------------------------------------------ time
+def time_msg(t: float) -> TimeMsg:
+    """builtin_interfaces/Time of ``t`` seconds (t >= 0), rounded to the nanosecond."""
+    ns = int(round(t * 1e9))
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def duration_msg(t: float) -> DurationMsg:
+    ns = int(round(t * 1e9))
+    return DurationMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def split_ns(t: np.ndarray) -> tuple[list[int], list[int]]:
+    """Seconds array -> (sec list, nanosec list), vectorised, for filling many stamps."""
+    ns = np.rint(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64)
+    return (ns // 1_000_000_000).tolist(), (ns % 1_000_000_000).tolist()
+
+
+def seconds(stamp: TimeMsg | DurationMsg) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+# ------------------------------------------------------------------------------------ orientation
+def pitch_quaternion(phi: np.ndarray) -> np.ndarray:
+    """(..., 4) quaternions [x, y, z, w] of a rotation by ``phi`` about (0, -1, 0)."""
+    phi = np.asarray(phi, dtype=np.float64)
+    q = np.zeros(phi.shape + (4,))
+    q[..., 1] = -np.sin(phi / 2.0)
+    q[..., 3] = np.cos(phi / 2.0)
+    return q
+
+
+def quaternion_pitch(q: np.ndarray, field: str) -> np.ndarray:
+    """Bucket angle of (N, 4) quaternions [x, y, z, w]; MessageError naming ``field[i]`` if one is not a
+    unit rotation about the y axis."""
+    q = np.asarray(q, dtype=np.float64).reshape(-1, 4)
+    _first_bad(field, "orientation", q, np.all(np.isfinite(q), axis=1), "must be finite")
+    _first_bad(field, "orientation", q, np.abs(np.linalg.norm(q, axis=1) - 1.0) <= QUATERNION_NORM_TOLERANCE,
+               "must be a unit quaternion")
+    _first_bad(field, "orientation", q, np.max(np.abs(q[:, [0, 2]]), axis=1) <= PLANAR_TOLERANCE,
+               "must be a rotation about the y axis (the arm is planar)")
+    return -2.0 * np.arctan2(q[:, 1], q[:, 3])
+
+
+def _first_bad(field: str, what: str, values: np.ndarray, ok: np.ndarray, problem: str) -> None:
+    bad = np.flatnonzero(~ok)
+    if bad.size:
+        i = bad[0]
+        raise MessageError(f"{field}[{i}].{what} = {np.array2string(values[i], precision=6)}: {problem}")
+
+
+# ------------------------------------------------------------------------------------- validators
+def name_order(field: str, names: Sequence[str], expected: Sequence[str]) -> np.ndarray:
+    """Index array putting values given in ``names`` order into ``expected`` order; MessageError on a
+    duplicated, unknown or missing name."""
+    names = list(names)
+    for i, name in enumerate(names):
+        if name in names[:i]:
+            raise MessageError(f"{field}[{i}] = {name!r}: duplicated name")
+        if name not in expected:
+            raise MessageError(f"{field}[{i}] = {name!r}: unknown name (expected {', '.join(expected)})")
+    missing = [n for n in expected if n not in names]
+    if missing:
+        raise MessageError(f"{field} = {names}: missing {', '.join(missing)}")
+    return np.array([names.index(n) for n in expected])
+
+
+def check_increasing(field: str, t: np.ndarray) -> None:
+    bad = np.flatnonzero(np.diff(t) <= 0.0)
+    if bad.size:
+        i = bad[0] + 1
+        raise MessageError(f"{field}[{i}] = {t[i]} s: must be greater than [{i - 1}] = {t[i - 1]} s")
+
+
+def trajectory_arrays(topic: str, msg, expected_names: Sequence[str], required: Sequence[str],
+                      first_point_only: Sequence[str] = ()) -> dict[str, np.ndarray]:
+    """A JointTrajectory as ``{"t": (N,), field: (N, n) ...}`` float64 arrays in ``expected_names`` order.
+
+    ``required`` fields (positions, velocities, accelerations, effort) must have one value per joint name
+    at every point; ``first_point_only`` fields are required at point 0 only (returned as (n,)).
+    """
+    order = name_order(f"{topic}.joint_names", msg.joint_names, expected_names)
+    points = msg.points
+    if len(points) < 2:
+        raise MessageError(f"{topic}.points: {len(points)} points: a trajectory needs at least 2")
+    t = np.array([seconds(p.time_from_start) for p in points], dtype=np.float64)
+    check_increasing(f"{topic}.points.time_from_start", t)
+    out = {"t": t}
+    for name in required:
+        out[name] = _point_field(topic, points, name, len(order))[:, order]
+    for name in first_point_only:
+        out[name] = _point_field(topic, points[:1], name, len(order))[0, order]
+    return out
+
+
+def _point_field(topic: str, points, name: str, width: int) -> np.ndarray:
+    lengths = np.array([len(getattr(p, name)) for p in points])
+    bad = np.flatnonzero(lengths != width)
+    if bad.size:
+        i = bad[0]
+        raise MessageError(f"{topic}.points[{i}].{name}: {lengths[i]} values for {width} joint names")
+    values = np.array([getattr(p, name) for p in points], dtype=np.float64).reshape(len(points), width)
+    bad = np.argwhere(~np.isfinite(values))
+    if bad.size:
+        i, j = bad[0]
+        raise MessageError(f"{topic}.points[{i}].{name}[{j}] = {values[i, j]}: must be finite")
+    return values
+
+
+def path_to_tip_path(topic: str, msg) -> TipPath:
+    """A nav_msgs/Path in base_link (pose stamps = time from start) as a TipPath; MessageError naming the
+    field when a frame, time, position or orientation is unusable."""
+    if msg.header.frame_id != BASE_FRAME:
+        raise MessageError(f"{topic}.header.frame_id = {msg.header.frame_id!r}: must be {BASE_FRAME!r}")
+    poses = msg.poses
+    frames = [p.header.frame_id for p in poses]
+    for i, frame in enumerate(frames):
+        if frame not in ("", BASE_FRAME):
+            raise MessageError(f"{topic}.poses[{i}].header.frame_id = {frame!r}: must be {BASE_FRAME!r} or empty")
+    t = np.array([seconds(p.header.stamp) for p in poses], dtype=np.float64)
+    xyz = np.array([(p.pose.position.x, p.pose.position.y, p.pose.position.z) for p in poses],
+                   dtype=np.float64).reshape(-1, 3)
+    quat = np.array([(p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z, p.pose.orientation.w)
+                     for p in poses], dtype=np.float64).reshape(-1, 4)
+    _first_bad(f"{topic}.poses", "pose.position", xyz, np.all(np.isfinite(xyz), axis=1), "must be finite")
+    _first_bad(f"{topic}.poses", "pose.position", xyz, np.abs(xyz[:, 1]) <= PLANAR_TOLERANCE,
+               "y must be 0 (the arm moves in the x-z plane)")
+    phi = quaternion_pitch(quat, f"{topic}.poses")
+    xz = xyz[:, [0, 2]]
+    try:
+        check_samples(f"{topic}.poses (header.stamp, position, orientation)", t, xz, phi)
+    except ValueError as exc:
+        raise MessageError(str(exc)) from None
+    return TipPath(t, xz, phi, name=topic)
+
+
+def json_status(**fields: object) -> str:
+    """A status String payload: compact JSON with sorted keys."""
+    return json.dumps(fields, sort_keys=True, separators=(",", ":"))
+
+
+# ----------------------------------------------------------------------------------- builders
+def path_message(tip_path: TipPath, stamp: TimeMsg):
+    """nav_msgs/Path in base_link: one pose per sample, pose stamp = time from start, orientation = phi."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+    msg = Path()
+    msg.header.frame_id = BASE_FRAME
+    msg.header.stamp = stamp
+    sec, nsec = split_ns(tip_path.t)
+    quat = pitch_quaternion(tip_path.phi).tolist()
+    xz = tip_path.xz.tolist()
+    poses = []
+    for s, ns, (x, z), (qx, qy, qz, qw) in zip(sec, nsec, xz, quat):
+        pose = PoseStamped()
+        pose.header.frame_id = BASE_FRAME
+        pose.header.stamp.sec, pose.header.stamp.nanosec = s, ns
+        pose.pose.position.x, pose.pose.position.z = x, z
+        o = pose.pose.orientation
+        o.x, o.y, o.z, o.w = qx, qy, qz, qw
+        poses.append(pose)
+    msg.poses = poses
+    return msg
+
+
+def joint_trajectory_message(names: Sequence[str], t: np.ndarray, stamp: TimeMsg,
+                             **fields: np.ndarray):
+    """trajectory_msgs/JointTrajectory: one point per sample; ``fields`` are (N, n) arrays named as the
+    JointTrajectoryPoint fields (positions, velocities, accelerations, effort)."""
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    msg = JointTrajectory()
+    msg.header.stamp = stamp
+    msg.joint_names = list(names)
+    sec, nsec = split_ns(t)
+    columns = {k: np.asarray(v, dtype=np.float64).tolist() for k, v in fields.items()}
+    points = []
+    for i, (s, ns) in enumerate(zip(sec, nsec)):
+        point = JointTrajectoryPoint()
+        point.time_from_start.sec, point.time_from_start.nanosec = s, ns
+        for key, rows in columns.items():
+            setattr(point, key, rows[i])
+        points.append(point)
+    msg.points = points
+    return msg
+
+
+# ------------------------------------------------------------------------------------- main()
+def usage(prog: str, description: str, params: Sequence[Param]) -> str:
+    """``--help`` text: what the node does and every parameter with its default."""
+    lines = [f"usage: {prog} [--help] [--ros-args ...]", "", description.strip(), "", "parameters:"]
+    for p in params:
+        extra = f" range [{p.range[0]}, {p.range[1]}]" if p.range else ""
+        extra += f" one of {', '.join(p.choices)}" if p.choices else ""
+        lines.append(f"  {p.name} (default {p.default!r}{extra}): {p.description}")
+    return "\n".join(lines)
+
+
+def make_executor(context=None) -> EventsExecutor:
+    """The executor of every node: rclpy's EventsExecutor (timers, raw and typed subscriptions work with
+    it here; ~20x SingleThreadedExecutor throughput)."""
+    return EventsExecutor(context=context)
+
+
+def run_node(prog: str, description: str, params: Sequence[Param], factory: Callable[[], Node],
+             args: Sequence[str] | None = None) -> int:
+    """``main()`` of a node, shaped as ros2/demos talker.py; ``--help`` prints usage without starting ROS.
+
+    Returns the exit code: 0 after SIGINT/shutdown, 1 when the node could not start (one logged line).
+    """
+    argv = list(sys.argv if args is None else args)
+    parser = argparse.ArgumentParser(prog=prog, add_help=False)
+    parser.add_argument("-h", "--help", action="store_true")
+    try:
+        non_ros = rclpy.utilities.remove_ros_args(argv)[1:]
+    except Exception as exc:   # RCLInvalidROSArgsError: a malformed --ros-args rule
+        print(f"{prog}: error: --ros-args: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    known, unknown = parser.parse_known_args(non_ros)
+    if known.help:
+        print(usage(prog, description, params))
+        return 0
+    if unknown:
+        print(f"{prog}: error: argument {unknown[0]}: unrecognized (parameters go after --ros-args -p)",
+              file=sys.stderr)
+        return 2
+    rclpy.init(args=argv)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        rclpy.spin(node, executor=make_executor())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SetupError as exc:
+        rclpy.logging.get_logger(prog).error(str(exc))
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
