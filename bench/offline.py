@@ -13,7 +13,8 @@ Peers, on the same URDF (``arm.urdf_text``) and the same states (q, qd, qdd of t
     * MuJoCo ``mj_inverse`` once per sample, the model loaded from the same URDF text with gravity from
       the config, contacts and all constraints (joint limits) disabled, joint damping and armature 0 -
       so ``qfrc_inverse`` is the same rigid-body inverse dynamics (the two peers agree to round-off;
-      ``peer_torque_max_rel_diff`` records it every run).
+      ``peer_torque_max_rel_diff`` records it every run, and
+      ``offline_torque_vs_pinocchio_max_rel_diff`` our vectorised dynamics against the Pinocchio peer).
     The peers compute only the unloaded joint torques: a subset of the workload (no IK, cylinders, soil,
     pins, power), so the ratios offline / peer are conservative.
 
@@ -32,7 +33,7 @@ import mujoco
 import numpy as np
 import pinocchio
 
-from excavator_ros.model import pipeline, trajectories
+from excavator_ros.model import dynamics, pipeline, trajectories
 from excavator_ros.model.arm import Arm
 
 from bench.harness import median_seconds, ratio
@@ -104,16 +105,28 @@ def scaling_exponent(samples: np.ndarray, seconds: np.ndarray) -> float:
     return float(np.polyfit(np.log(samples), np.log(seconds), 1)[0])
 
 
-def profile(fn: Callable[[], object], top: int) -> list[dict[str, object]]:
-    """Where the time of one call of ``fn`` goes: the ``top`` functions by own time (cProfile)."""
-    profiler = cProfile.Profile()
-    profiler.runcall(fn)
-    stats = pstats.Stats(profiler).stats
-    total = sum(entry[2] for entry in stats.values())
-    rows = sorted(stats.items(), key=lambda item: item[1][2], reverse=True)[:top]
-    return [{"function": f"{path.split('/site-packages/')[-1]}:{line}({name})", "calls": entry[1],
-             "own_s": entry[2], "cumulative_s": entry[3], "share": ratio(entry[2], total)}
+def _profile_rows(stats: dict, keep: Callable[[str], bool], column: int, top: int, calls: int,
+                  total_s: float) -> list[dict[str, object]]:
+    """The ``top`` pstats entries whose file passes ``keep``, by ``column`` (2 own, 3 cumulative time)."""
+    rows = sorted(((key, entry) for key, entry in stats.items() if keep(key[0])),
+                  key=lambda item: item[1][column], reverse=True)[:top]
+    return [{"function": f"{path.split('/site-packages/')[-1].split('/work/main/')[-1]}:{line}({name})",
+             "calls_per_run": entry[1] / calls, "own_ms_per_run": entry[2] / calls * 1e3,
+             "cumulative_ms_per_run": entry[3] / calls * 1e3, "cumulative_share": ratio(entry[3], total_s)}
             for (path, line, name), entry in rows]
+
+
+def profile(fn: Callable[[], object], top: int, calls: int = 3) -> dict[str, object]:
+    """Where the time of ``fn`` goes (cProfile over ``calls`` calls, figures per call): the model's own
+    functions by cumulative time (which step is slow) and every function by own time (what inside)."""
+    profiler = cProfile.Profile()
+    profiler.runcall(lambda: [fn() for _ in range(calls)])
+    stats = pstats.Stats(profiler).stats
+    total_s = sum(entry[2] for entry in stats.values())
+    return {"profiled_ms_per_run": total_s / calls * 1e3,
+            "model_by_cumulative": _profile_rows(stats, lambda path: "excavator_ros" in path, 3, top, calls,
+                                                 total_s),
+            "all_by_own": _profile_rows(stats, lambda path: True, 2, top, calls, total_s)}
 
 
 def scaling(arm: Arm, settings: OfflineSettings) -> dict[str, object]:
@@ -143,8 +156,9 @@ def run(arm: Arm, settings: OfflineSettings) -> dict[str, object]:
                                  settings.min_seconds)
     mujoco_s = median_seconds(lambda: mujoco_loop(mj_model, mj_data, q, qd, qdd), settings.repeats,
                               settings.min_seconds)
-    peer_diff = max_rel_diff(mujoco_loop(mj_model, mj_data, q, qd, qdd),
-                             pinocchio_loop(arm.model, pin_data, q, qd, qdd))
+    pinocchio_tau = pinocchio_loop(arm.model, pin_data, q, qd, qdd)
+    peer_diff = max_rel_diff(mujoco_loop(mj_model, mj_data, q, qd, qdd), pinocchio_tau)
+    ours_diff = max_rel_diff(dynamics.inverse_dynamics(arm, q, qd, qdd).tau, pinocchio_tau)
 
     figures: dict[str, object] = {
         "offline_samples": samples,
@@ -153,6 +167,7 @@ def run(arm: Arm, settings: OfflineSettings) -> dict[str, object]:
         "pinocchio_loop_samples_per_s": samples / pinocchio_s,
         "mujoco_loop_samples_per_s": samples / mujoco_s,
         "peer_torque_max_rel_diff": peer_diff,
+        "offline_torque_vs_pinocchio_max_rel_diff": ours_diff,
     }
     figures["offline_over_mujoco"] = ratio(figures["offline_samples_per_s"], figures["mujoco_loop_samples_per_s"])
     figures["offline_over_pinocchio_loop"] = ratio(figures["offline_samples_per_s"],

@@ -52,6 +52,8 @@ FULL = RosSettings(repeats=3, dig_duration_s=7.5, rates_hz=(100.0, 1000.0), memo
                    memory_rate_hz=100.0, deadline_s=900.0)
 QUICK = RosSettings(repeats=1, dig_duration_s=2.0, rates_hz=(100.0, 1000.0), memory_sim_s=60.0,
                     memory_rate_hz=100.0, deadline_s=120.0)
+SMOKE = RosSettings(repeats=1, dig_duration_s=1.0, rates_hz=(100.0, 1000.0), memory_sim_s=10.0,
+                    memory_rate_hz=100.0, deadline_s=120.0)
 
 
 def jitter_ms(receipt_monotonic_s: list[float], rate_hz: float) -> tuple[float, float]:

@@ -57,6 +57,7 @@ def test_summary_finds_the_known_peaks_energy_and_tip_error(cfg):
     # commanded is a coarser copy of the same path: the spline rule puts it back within ~1e-9 m
     assert summary["max_tip_error_m"] == pytest.approx(0.01, abs=1e-6)
     assert summary["peak_digging_force_N"] == pytest.approx(5.0 * duration)
+    assert summary["tip_path_length_m"] == pytest.approx(np.linalg.norm(np.diff(series.tip_xz, axis=0), axis=1).sum())
     assert summary["peak_pin_force_N"]["A"] == pytest.approx(math.hypot(1.0, 2.0) * duration)
     assert summary["peak_pin_force_N"]["B"] == pytest.approx(5.0 * duration)
     assert "drift_m" not in summary
@@ -103,7 +104,8 @@ def synthetic_summary(profile, duration, peak_total, energy_total):
             "peak_force_fraction": dict.fromkeys(CYLINDER_NAMES, 0.5),
             "peak_force_N": dict.fromkeys(CYLINDER_NAMES, 10.0),
             "start_force_N": dict.fromkeys(CYLINDER_NAMES, 5.0),
-            "end_force_N": dict.fromkeys(CYLINDER_NAMES, 5.0)}
+            "end_force_N": dict.fromkeys(CYLINDER_NAMES, 5.0),
+            "tip_path_length_m": 4.0, "peak_bucket_load_N": 1e5, "peak_digging_force_N": 1e3}
 
 
 def synthetic_study(cfg, short_peak, shallow_peak, energies):

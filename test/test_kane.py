@@ -4,6 +4,7 @@ import dataclasses
 import numpy as np
 import pinocchio
 import pytest
+import sympy as sp
 
 from excavator_ros.model import cylinders, kane, kinematics
 from excavator_ros.model.arm import Arm
@@ -130,3 +131,13 @@ def test_static_equations_equal_rnea_at_rest(arm, params):
 def test_derivation_is_cached(params, arm):
     first = kane.derivation()
     assert kane.derivation() is first
+
+
+def test_symbolic_torques_are_linear_in_the_accelerations_with_the_mass_matrix():
+    """Structure of eq. (18): d tau / d qdd = M(q), symmetric, and tau has no qdd left after removing M qdd."""
+    d = kane.derivation()
+    mass = d.mass_matrix
+    assert sp.simplify(d.tau.jacobian(d.ud) - mass) == sp.zeros(3, 3)
+    assert sp.simplify(mass - mass.T) == sp.zeros(3, 3)
+    remainder = sp.expand(d.tau - mass * sp.Matrix(d.ud))
+    assert all(not entry.has(*d.ud) for entry in remainder)

@@ -4,15 +4,24 @@ Every subcommand turns a bad input into :class:`CliError`; ``main`` prints it as
 ``excavator: error: <input> <value>: <what is wrong>`` and exits with its code (2 for usage and input
 errors, 1 for a run that failed, 130 for an interrupted one) -- never a traceback.
 
+It also reads the inputs every subcommand shares: ``--config FILE`` (:func:`load_cli_config`,
+:func:`load_cli_arm`) and positive numbers (:func:`positive_number`).
+
 Outputs are never overwritten: :func:`require_new_dir` and :func:`require_new_file` refuse a path that
 already exists, before any work starts, and name a parent folder that is missing or not writable.
 """
 from __future__ import annotations
 
+import argparse
+import math
 import os
-from collections.abc import Iterator
+import re
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from excavator_ros.model.arm import Arm
+from excavator_ros.model.config import ConfigError, ExcavatorConfig, default_config_path, load_config
 
 USAGE_EXIT = 2
 RUN_FAILED_EXIT = 1
@@ -48,7 +57,12 @@ def reading_input(input_name: str, value: object) -> Iterator[None]:
     except CliError:
         raise
     except (ValueError, OSError) as exc:
-        raise CliError(input_name, value, one_line(exc)) from exc
+        raise CliError(input_name, value, without_subject(one_line(exc), value)) from exc
+
+
+def without_subject(text: str, value: object) -> str:
+    """``text`` without a leading ``"<value>: "`` or ``"<word> <value>: "`` (the CliError names it already)."""
+    return re.sub(rf"^(\w+ )?{re.escape(str(value))}: ", "", text, count=1)
 
 
 def existing_file(input_name: str, path: str | os.PathLike[str]) -> Path:
@@ -110,3 +124,46 @@ def make_new_dir(input_name: str, path: Path) -> Path:
     except OSError as exc:
         raise CliError(input_name, path, one_line(exc)) from exc
     return path
+
+
+# --------------------------------------------------------------------------------------------------
+# Inputs shared by the subcommands (--config, positive numbers)
+# --------------------------------------------------------------------------------------------------
+
+def positive_number(unit: str) -> Callable[[str], float]:
+    """argparse type: a finite number > 0 (the message gives the value and the unit)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r}: not a number") from None
+        if not (math.isfinite(value) and value > 0.0):
+            raise argparse.ArgumentTypeError(f"{text}: must be a finite number > 0 {unit}")
+        return value
+    parse.__name__ = f"number of {unit}"
+    return parse
+
+
+def add_config_argument(parser: argparse.ArgumentParser) -> None:
+    """``--config FILE`` (default: the package's config/excavator.yaml)."""
+    parser.add_argument("--config", metavar="FILE", default=None,
+                        help="excavator configuration (default: config/excavator.yaml of the package)")
+
+
+def load_cli_config(path: str | os.PathLike[str] | None) -> ExcavatorConfig:
+    """The validated configuration; a ConfigError becomes one line naming --config."""
+    shown = default_config_path() if path is None else Path(path)
+    if path is not None:
+        existing_file("--config", shown)
+    try:
+        return load_config(shown)
+    except ConfigError as exc:            # its message starts with the file name, given once here
+        problem = str(exc).removeprefix(f"{exc.source}: ")
+        raise CliError("--config", shown, " ".join(problem.split())) from exc
+
+
+def load_cli_arm(path: str | os.PathLike[str] | None) -> Arm:
+    """The Arm of the configuration given by ``--config``."""
+    cfg = load_cli_config(path)
+    with reading_input("--config", cfg.source):
+        return Arm.from_config(cfg)

@@ -5,6 +5,8 @@ Subcommands::
     excavator dig --profile medium --duration 7.5 --out runs/dig1     one dig through the ROS node graph
     excavator report BAG --out DIR                                     the report of any recorded bag
     excavator study --out DIR                                          the paper's two studies (Figs 10-12)
+    excavator sweep SPEC.yaml --out DIR                                parameter sweep of the offline model
+    excavator optimize --out DIR                                       energy- or peak-power-optimal path
     excavator urdf --out FILE [--force]                                write the URDF generated from the config
     excavator bag-repair DIR                                           make an interrupted bag readable
 
@@ -17,10 +19,9 @@ import argparse
 import re
 import sys
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import NoReturn
 
-from excavator_ros.cli import dig, report, study
+from excavator_ros.cli import dig, optimize, report, study, sweep
 from excavator_ros.cli.errors import (
     INTERRUPTED_EXIT,
     USAGE_EXIT,
@@ -53,7 +54,6 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def _run_urdf(args: argparse.Namespace) -> int:
-    from excavator_ros.model.config import load_config
     from excavator_ros.model.urdf import write_urdf
 
     out = require_new_file("--out", args.out, force=args.force)
@@ -96,7 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=OneLineParser)
     adders: Sequence[Callable[[argparse._SubParsersAction], None]] = (
-        dig.add_parser, report.add_parser, study.add_parser, _add_urdf, _add_bag_repair)
+        dig.add_parser, report.add_parser, study.add_parser, sweep.add_parser, optimize.add_parser, _add_urdf,
+        _add_bag_repair)
     for add in adders:
         add(sub)
     return parser

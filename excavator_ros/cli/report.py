@@ -32,7 +32,9 @@ from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
 from excavator_ros.cli.errors import (  # noqa: E402
     CliError,
+    add_config_argument,
     existing_dir,
+    load_cli_arm,
     one_line,
     require_new_dir,
 )
@@ -490,8 +492,6 @@ def report_bag(bag_dir: Path, out_dir: Path, arm: Arm) -> dict[str, Any]:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register ``excavator report``."""
-    from excavator_ros.cli.dig import add_config_argument
-
     parser = sub.add_parser("report", help="the report (figures, summary.json, timeseries.csv) of a recorded bag",
                             description=__doc__.split("\n\n")[0] + "\n\nWrites DIR with: " +
                             ", ".join((SUMMARY_FILE, TIMESERIES_FILE, *FIGURES.values())) + ".")
@@ -503,8 +503,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``excavator report BAG --out DIR``."""
-    from excavator_ros.cli.dig import load_cli_arm
-
     out = require_new_dir("--out", args.out)
     bag = existing_dir("BAG", args.bag)
     arm = load_cli_arm(args.config)

@@ -156,6 +156,7 @@ def summarize(series: RunSeries, cfg) -> dict[str, Any]:
         "end_force_N": _by_cylinder(force[-1]),
         "peak_power_W": {name: float(v) for name, v in zip(keys, power.max(axis=0))},
         "energy_J": {name: float(v) for name, v in zip(keys, energy)},
+        "tip_path_length_m": float(np.sum(np.linalg.norm(np.diff(series.tip_xz, axis=0), axis=1))),
         "peak_digging_force_N": float(np.linalg.norm(series.digging_force_xz, axis=1).max()),
         "peak_bucket_load_N": float(np.linalg.norm(series.bucket_load_xz, axis=1).max()),
         "peak_pin_force_N": {name: float(np.linalg.norm(_planar(f), axis=1).max())
@@ -209,8 +210,31 @@ def study_summary(runs: Sequence[Mapping[str, Any]], cfg=None) -> dict[str, Any]
     }
 
 
+def _standard_runs(study: Mapping[str, Any]) -> tuple[Mapping[str, Any], Mapping[str, Any], Mapping[str, Any]]:
+    """The standard-profile runs at the standard, shortest and longest study durations."""
+    runs, profile = study["runs"], study["standard_profile"]
+    return (_find(runs, profile, study["standard_duration_s"]), _find(runs, profile, min(study["study_durations_s"])),
+            _find(runs, profile, max(study["study_durations_s"])))
+
+
+def _peak_force_change(short: Mapping[str, Any], long: Mapping[str, Any]) -> float:
+    """Largest relative change of a cylinder's peak force between two runs of the same path."""
+    return max(abs(short["peak_force_N"][n] - long["peak_force_N"][n]) / long["peak_force_N"][n]
+               for n in CYLINDER_NAMES)
+
+
+def _quasi_static(study: Mapping[str, Any]) -> str:
+    """What the runs say about static versus speed-dependent forces (used in several explanations)."""
+    standard, short, long = _standard_runs(study)
+    return (f"the peak cylinder forces change by only {100 * _peak_force_change(short, long):.2f} % between the "
+            f"{short['duration_s']:g} s and {long['duration_s']:g} s runs, so they are quasi-static: the moment of "
+            f"the arm's weight and of the material held (bucket load up to {standard['peak_bucket_load_N'] / 1e3:.0f}"
+            f" kN) about the joints; the eq. (4) resistance of the active soil set peaks at only "
+            f"{standard['peak_digging_force_N'] / 1e3:.2f} kN")
+
+
 def _claim_force_shape(study: Mapping[str, Any]) -> dict[str, Any]:
-    run = _find(study["runs"], study["standard_profile"], study["standard_duration_s"])
+    run = _standard_runs(study)[0]
     measured = {
         name: {"peak_fraction": round(run["peak_force_fraction"][name], 3),
                "start_over_peak": round(run["start_force_N"][name] / run["peak_force_N"][name], 3),
@@ -219,32 +243,27 @@ def _claim_force_shape(study: Mapping[str, Any]) -> dict[str, Any]:
     failing = [name for name, m in measured.items()
                if not (MIDDLE_BAND[0] <= m["peak_fraction"] <= MIDDLE_BAND[1]
                        and m["start_over_peak"] < RISE_FALL_FRACTION and m["end_over_peak"] < RISE_FALL_FRACTION)]
-    holds = not failing
-    if holds:
-        why = ("every cylinder force rises, peaks in the middle third of the run and falls again: the "
-               "payload grows while the arm reaches out and then curls the bucket back")
+    if failing:
+        where = ", ".join(f"{name} peaks at {100 * measured[name]['peak_fraction']:.0f} % of the run"
+                          for name in failing)
+        why = (f"{where} (criterion: peak in the middle third, start and end below "
+               f"{100 * RISE_FALL_FRACTION:.0f} % of it). The shape follows the pose and the growing payload, not "
+               f"a soil-load hump: {_quasi_static(study)}")
     else:
-        why = (f"{', '.join(failing)}: |F| does not rise to a peak in the middle third and fall by at least "
-               f"{100 * (1 - RISE_FALL_FRACTION):.0f} %. The cylinder forces are dominated by the static "
-               "weight of the arm and the material held (hundreds of kN), which changes with the pose and "
-               "the growing payload, not by the eq. (4) resistance of Table 2 (a few kN), so their shape "
-               "follows the geometry of the path rather than a soil-load hump")
+        why = (f"every cylinder force rises, peaks in the middle third of the run and falls below "
+               f"{100 * RISE_FALL_FRACTION:.0f} % of its peak by the end")
     return {"claim": "Cylinder forces rise gradually, peak around the middle of the trajectory, then fall "
                      "(Figure 9)",
             "paper": "three phases, maximum near the middle",
-            "measured": measured, "holds": holds, "why": why}
+            "measured": measured, "holds": not failing, "why": why}
 
 
 def _claim_power_doubles(study: Mapping[str, Any]) -> dict[str, Any]:
     ratio = study["peak_power_ratio_5s_over_10s"]
     holds = DOUBLING_BAND[0] <= ratio <= DOUBLING_BAND[1]
-    why = ("the forces are nearly the static ones (time-independent), while every cylinder rate scales with "
-           "1/duration, so peak power ~ 1/duration: halving the time doubles it")
-    if not holds:
-        why = (f"ratio {ratio:.3f} is outside {DOUBLING_BAND}: inertial forces (~1/duration^2) are not "
-               "negligible against the static ones here" if ratio > DOUBLING_BAND[1] else
-               f"ratio {ratio:.3f} is outside {DOUBLING_BAND}: the peak power is not proportional to the "
-               "cylinder rates (force peaks and rate peaks fall at different poses)")
+    inertial = " (the inertial part, ~1/duration^2, adds the excess over 2)" if ratio > 2.0 else ""
+    why = (f"ratio {ratio:.3f} ({'inside' if holds else 'outside'} {list(DOUBLING_BAND)}): {_quasi_static(study)}; "
+           f"every cylinder rate scales with 1/duration, so peak power scales nearly as 1/duration{inertial}")
     return {"claim": "Peak power almost doubles when the digging time is halved (5 s vs 10 s, Figure 10)",
             "paper": "ratio ~2", "measured": round(ratio, 4), "holds": holds, "why": why}
 
@@ -252,13 +271,15 @@ def _claim_power_doubles(study: Mapping[str, Any]) -> dict[str, Any]:
 def _claim_shallow_halves(study: Mapping[str, Any]) -> dict[str, Any]:
     ratio = study["peak_power_ratio_shallow_over_deep"]
     holds = HALVING_BAND[0] <= ratio <= HALVING_BAND[1]
-    if holds:
-        why = "the shallow path needs about half the peak power of the deep one"
-    else:
-        why = (f"ratio {ratio:.3f} is outside {HALVING_BAND}. With the same end time the long shallow path "
-               "is travelled faster (its arc length is about twice the deep one's), so the cylinders move "
-               "faster while carrying nearly the same static load; the Table 2 resistance that would favour "
-               "a thin cut is only a few kN, far below the weight of arm and material")
+    deep = _find(study["runs"], "deep", study["standard_duration_s"])
+    shallow = _find(study["runs"], "shallow", study["standard_duration_s"])
+    speed_ratio = shallow["tip_path_length_m"] / deep["tip_path_length_m"]
+    force_ratio = (max(shallow["peak_force_N"].values()) / max(deep["peak_force_N"].values()))
+    why = (f"ratio {ratio:.3f} ({'inside' if holds else 'outside'} {list(HALVING_BAND)}). With the same end time "
+           f"the shallow path ({shallow['tip_path_length_m']:.2f} m) is travelled {speed_ratio:.2f} times as fast "
+           f"as the deep one ({deep['tip_path_length_m']:.2f} m), and its largest cylinder force is "
+           f"{force_ratio:.2f} times the deep path's; "
+           f"{_quasi_static(study)}, too small for the thinner cut to pay off")
     return {"claim": "The long, shallow path needs about 50 % less peak power than the short, deep one "
                      "(same end time, full bucket, Figure 12)",
             "paper": "ratio ~0.5", "measured": round(ratio, 4), "holds": holds, "why": why}
@@ -269,14 +290,10 @@ def _claim_shorter_more_energy(study: Mapping[str, Any]) -> dict[str, Any]:
     values = list(energies.values())
     holds = all(a > b for a, b in zip(values, values[1:]))
     spread = (max(values) - min(values)) / max(values)
-    if holds:
-        why = (f"energy falls with duration, but only by {100 * spread:.2f} % from shortest to longest: the "
-               "work against gravity and soil is fixed by the path; only the small inertial part grows "
-               "as 1/duration^2")
-    else:
-        why = (f"energy varies by only {100 * spread:.2f} % and not monotonically: the work of the static "
-               "forces (gravity, material weight, soil) depends on the path, not on how fast it is travelled, "
-               "and the inertial part that grows with speed is small and may oppose the static one")
+    trend = "falls steadily" if holds else "does not fall steadily"
+    why = (f"energy {trend} with duration and varies by only {100 * spread:.2f} %: the work of the quasi-static "
+           "forces (weight of arm and material, soil) is fixed by the path, whatever its speed; only the inertial "
+           "part, which grows as the path is travelled faster, depends on the duration")
     return {"claim": "Shortening the digging time consumes more energy (Figure 10)",
             "paper": "more energy for shorter digging",
             "measured": {k: round(v, 1) for k, v in energies.items()}, "holds": holds, "why": why}

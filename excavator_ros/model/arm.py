@@ -48,8 +48,14 @@ def _normalise_axes(text: str, where: str) -> str:
         if joint.get("name") not in JOINT_NAMES:
             continue
         axis = joint.find("axis")
-        xyz = np.array([float(v) for v in axis.get("xyz").split()]) if axis is not None else np.array([1.0, 0, 0])
-        if np.allclose(xyz, [0.0, 1.0, 0.0], atol=PLANAR_TOLERANCE, rtol=0.0):
+        if axis is None:
+            continue  # URDF default axis (1, 0, 0): rejected later as non-planar
+        try:
+            xyz = np.array([float(v) for v in axis.get("xyz", "1 0 0").split()])
+        except ValueError:
+            raise ValueError(f"{where}: joint {joint.get('name')!r} axis xyz={axis.get('xyz')!r} is not "
+                             f"three numbers") from None
+        if xyz.shape == (3,) and np.allclose(xyz, [0.0, 1.0, 0.0], atol=PLANAR_TOLERANCE, rtol=0.0):
             axis.set("xyz", "0 -1 0")
             limit = joint.find("limit")
             if limit is not None and limit.get("lower") is not None and limit.get("upper") is not None:

@@ -195,22 +195,32 @@ def prescribed_load(t, load: Load) -> LoadFunction:
 class SoilCoupledLoad:
     """Eq. (4) driven by the simulated tip (``soil.SoilState``): a load function for ``force``.
 
-    Stage evaluations (``__call__``) see the committed cut history; ``commit`` adds an accepted state.
+    Stage evaluations (``__call__``) see the committed cut history; ``commit`` adds an accepted state. The
+    first stage of a step is the state just committed, whose load ``commit`` keeps.
     """
 
     def __init__(self, arm, soil_set: str | None = None):
         self.arm = arm
         self.state = SoilState(arm.cfg, soil_set)
+        self._committed: tuple[float, np.ndarray, np.ndarray, tuple[np.ndarray, float]] | None = None
 
     def _tip(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         return kinematics.tip_position(self.arm, q), kinematics.tip_velocity(self.arm, q, qd), float(np.sum(q))
 
-    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, float]:
-        load = self.state.peek(t, *self._tip(q, qd))
+    @staticmethod
+    def _as_load(load) -> tuple[np.ndarray, float]:
         return load.force_xz[0], float(load.payload_mass[0])
 
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, float]:
+        if self._committed is not None:
+            time, position, velocity, load = self._committed
+            if time == t and np.array_equal(position, q) and np.array_equal(velocity, qd):
+                return load
+        return self._as_load(self.state.peek(t, *self._tip(q, qd)))
+
     def commit(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:
-        self.state.step(t, *self._tip(q, qd))
+        load = self._as_load(self.state.step(t, *self._tip(q, qd)))
+        self._committed = (t, np.array(q, dtype=float), np.array(qd, dtype=float), load)
 
 
 def _no_load(time: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, float]:
@@ -248,13 +258,12 @@ def force(arm, t, cylinder_force, q0, qd0, load_fn: LoadFunction | None = None, 
     tip_force[0], payload_mass[0] = load_fn(t[0], q[0], qd[0])
     for k in range(t.size - 1):
         steps = max(1, math.ceil((t[k + 1] - t[k]) / step_max - 1e-9))
-        h = (t[k + 1] - t[k]) / steps
+        times = np.linspace(t[k], t[k + 1], steps + 1)
         position, velocity = q[k], qd[k]
-        for i in range(steps):
-            time = t[k] + i * h
-            position, velocity = _rk4_step(acceleration, time, position, velocity, h)
+        for start, end in zip(times[:-1], times[1:]):
+            position, velocity = _rk4_step(acceleration, start, position, velocity, end - start)
             if commit:
-                commit(time + h, position, velocity)
+                commit(end, position, velocity)
         q[k + 1], qd[k + 1] = position, velocity
         tip_force[k + 1], payload_mass[k + 1] = load_fn(t[k + 1], position, velocity)
 

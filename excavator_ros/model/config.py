@@ -45,8 +45,9 @@ MAX_STROKE_RATIO = 1.9
 XZ = Tuple[float, float]
 
 
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that also reads YAML 1.2 floats such as ``1.850e5`` (YAML 1.1 wants ``1.850e+5``)."""
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """Safe loader (libyaml when available) that also reads YAML 1.2 floats such as ``1.850e5``
+    (YAML 1.1 wants ``1.850e+5``)."""
 
 
 _Loader.add_implicit_resolver(

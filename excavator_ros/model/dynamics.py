@@ -117,24 +117,44 @@ def crossing_cylinder_wrenches(arm, q, cylinder_force) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------ external loads
-def external_forces(arm, tip_force=None, payload_mass: float = 0.0) -> pinocchio.StdVec_Force:
-    """Pinocchio ``fext`` for one sample: the tip force and payload weight on the bucket joint, in its local
-    frame about its origin. Uses ``arm.data.oMi``: call ``pinocchio.forwardKinematics`` at ``q`` first."""
-    model, data = arm.model, arm.data
+def _xyz(xz) -> np.ndarray:
+    """A planar point or force [x, z] as a base_link / body 3-vector [x, 0, z]."""
+    return np.array([xz[0], 0.0, xz[1]], dtype=float)
+
+
+def _point_loads(arm, tip_force, payload_mass: float, cylinder_force) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """(body 1..3, point in the body frame, force in base_link axes) of every external point force: tip
+    force, payload weight and, when given, both ends of every cylinder (an end on the base acts on the
+    ground and is left out). Uses ``arm.data.oMi``."""
+    loads = [(3, arm.model.frames[arm.tip_frame_id].placement.translation, _xyz(tip_force)),
+             (3, _xyz(arm.cfg.bucket.payload_centroid_xz_m), _xyz((0.0, -payload_mass * arm.cfg.gravity_m_s2)))]
+    if cylinder_force is not None:
+        for spec, push in zip(arm.cylinder_specs, cylinder_force):
+            ends = [(BODY_NAMES.index(mount.body), _xyz(mount.xz_m)) for mount in (spec.from_, spec.to)]
+            world = [point if body == 0 else arm.data.oMi[arm.joint_ids[body - 1]].act(point)
+                     for body, point in ends]
+            along = push * (world[1] - world[0]) / np.linalg.norm(world[1] - world[0])
+            loads += [(body, point, force) for (body, point), force in zip(ends, (-along, along)) if body]
+    return loads
+
+
+def external_forces(arm, tip_force=None, payload_mass: float = 0.0, cylinder_force=None
+                    ) -> pinocchio.StdVec_Force:
+    """Pinocchio ``fext`` for one sample (see ``_point_loads``), each joint's entry in its local frame about
+    its origin. Uses ``arm.data.oMi``: call ``pinocchio.forwardKinematics`` at ``q`` first."""
     fext = pinocchio.StdVec_Force()
-    for _ in range(model.njoints):
+    for _ in range(arm.model.njoints):
         fext.append(pinocchio.Force.Zero())
-    bucket = arm.joint_ids[2]
-    rotation = data.oMi[bucket].rotation
-    tip_local = model.frames[arm.tip_frame_id].placement.translation
-    xp, zp = arm.cfg.bucket.payload_centroid_xz_m
-    tip = np.zeros(2) if tip_force is None else np.asarray(tip_force, dtype=float)
-    total = pinocchio.Force.Zero()
-    for point, world in ((tip_local, np.array([tip[0], 0.0, tip[1]])),
-                         (np.array([xp, 0.0, zp]), np.array([0.0, 0.0, -payload_mass * arm.cfg.gravity_m_s2]))):
-        local = rotation.T @ world
-        total += pinocchio.Force(local, np.cross(point, local))
-    fext[bucket] = total
+    loads = _point_loads(arm, np.zeros(2) if tip_force is None else tip_force, payload_mass, cylinder_force)
+    for body in (1, 2, 3):
+        on_body = [(point, force) for b, point, force in loads if b == body]
+        if not on_body:
+            continue
+        joint = arm.joint_ids[body - 1]
+        points = np.array([point for point, _ in on_body])
+        local = np.array([force for _, force in on_body]) @ arm.data.oMi[joint].rotation   # R^T f, row-wise
+        moments = points[:, [1, 2, 0]] * local[:, [2, 0, 1]] - points[:, [2, 0, 1]] * local[:, [1, 2, 0]]
+        fext[joint] = pinocchio.Force(local.sum(axis=0), moments.sum(axis=0))
     return fext
 
 
@@ -192,19 +212,23 @@ def forward_dynamics(arm, q, qd, cylinder_force, tip_force=None, payload_mass=No
     """Joint accelerations (N, 3) under cylinder forces ``F`` (``tau = J_c^T F``) and the loads.
 
     ``backend="pinocchio"`` (default, fastest for the single samples of a time-stepper) runs
-    ``pinocchio.aba`` per sample; ``"vectorized"`` solves Kane's ``M qdd = tau - h`` for the whole batch.
+    ``pinocchio.aba`` per sample with the cylinders' pairs of end forces in ``fext`` (whose generalised force
+    is ``J_c^T F`` by virtual work, without evaluating ``J_c``); ``"vectorized"`` solves Kane's
+    ``M qdd = J_c^T F - h`` for the whole batch.
     """
     _check_backend(backend)
     q, qd, cylinder_force = _batch(q, qd, cylinder_force)
     tip, payload = _loads(q.shape[0], tip_force, payload_mass)
-    tau = joint_torques(arm, q, cylinder_force)
     if backend == "vectorized":
+        tau = joint_torques(arm, q, cylinder_force)
         return kane.forward_dynamics(kane.KaneParameters.from_arm(arm), q, qd, tau, tip, payload)
     model, data = arm.model, arm.data
     qdd = np.empty_like(q)
+    no_torque = np.zeros(3)
     for k in range(q.shape[0]):
         pinocchio.forwardKinematics(model, data, q[k])
-        qdd[k] = pinocchio.aba(model, data, q[k], qd[k], tau[k], external_forces(arm, tip[k], float(payload[k])))
+        fext = external_forces(arm, tip[k], float(payload[k]), cylinder_force[k])
+        qdd[k] = pinocchio.aba(model, data, q[k], qd[k], no_torque, fext)
     return qdd
 
 

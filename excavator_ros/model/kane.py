@@ -40,8 +40,7 @@ import sympy as sp
 from sympy.physics import mechanics as me
 
 from excavator_ros.model import dynamics, kinematics
-
-BODY_NAMES: tuple[str, str, str] = ("boom", "stick", "bucket")
+from excavator_ros.model.config import LINK_NAMES
 
 
 @dataclass(frozen=True)
@@ -96,18 +95,9 @@ class _Derivation:
     mass_matrix_fn: Callable                   # (q, params) -> 9 arrays (row-major)
 
 
-def _derive() -> _Derivation:
-    """Build the arm with KanesMethod (eqs. 18-19). Pure symbolic work, called once through ``derivation``."""
-    q = me.dynamicsymbols("theta1:4")
-    u = me.dynamicsymbols("u1:4")
-    l1, l2, l3 = sp.symbols("l1:4", positive=True)
-    masses = sp.symbols("m1:4", positive=True)
-    inertias = sp.symbols("I1:4", positive=True)
-    coms = [sp.symbols(f"x{i} y{i}", real=True) for i in (1, 2, 3)]
-    g = sp.symbols("g", positive=True)
-    xp, yp = sp.symbols("xp yp", real=True)
-    fx, fz, mp = sp.symbols("F_x F_z m_p", real=True)
-
+def _chain(q, u, l1, l2, l3, coms, xp, yp):
+    """Frames A-X2Y2Z2, B-X3Y3Z3, C-X4Y4Z4 (eqs. 7-9) turning with ``u`` and the points whose partial
+    velocities (eq. 19) Kane's method needs: ground frame, link frames, centres of mass, tip, payload."""
     ground = me.ReferenceFrame("N")
     boom = ground.orientnew("B1", "Axis", (q[0], ground.z))
     stick = boom.orientnew("B2", "Axis", (q[1], boom.z))
@@ -131,9 +121,24 @@ def _derive() -> _Derivation:
     payload.v2pt_theory(pin_c, ground, bucket)
     for centre, pin, frame in zip(centres, pins, frames):
         centre.v2pt_theory(pin, ground, frame)
+    return ground, frames, centres, tip, payload
+
+
+def _derive() -> _Derivation:
+    """Kane's equations of the arm (eq. 18) and their lambdified numpy form; called once via ``derivation``."""
+    q = me.dynamicsymbols("theta1:4")
+    u = me.dynamicsymbols("u1:4")
+    l1, l2, l3 = sp.symbols("l1:4", positive=True)
+    masses = sp.symbols("m1:4", positive=True)
+    inertias = sp.symbols("I1:4", positive=True)
+    coms = [sp.symbols(f"x{i} y{i}", real=True) for i in (1, 2, 3)]
+    g = sp.symbols("g", positive=True)
+    xp, yp = sp.symbols("xp yp", real=True)
+    fx, fz, mp = sp.symbols("F_x F_z m_p", real=True)
+    ground, frames, centres, tip, payload = _chain(q, u, l1, l2, l3, coms, xp, yp)
 
     bodies = [me.RigidBody(name, centre, frame, mass, (me.outer(frame.z, frame.z) * inertia, centre))
-              for name, centre, frame, mass, inertia in zip(BODY_NAMES, centres, frames, masses, inertias)]
+              for name, centre, frame, mass, inertia in zip(LINK_NAMES, centres, frames, masses, inertias)]
     loads = [(centre, -mass * g * ground.y) for centre, mass in zip(centres, masses)]
     loads += [(tip, fx * ground.x + fz * ground.y), (payload, -mp * g * ground.y)]
 
@@ -165,7 +170,7 @@ def _derive() -> _Derivation:
 
 @lru_cache(maxsize=1)
 def derivation() -> _Derivation:
-    """The symbolic derivation, done once per process (a few seconds of sympy)."""
+    """The symbolic derivation, done once per process (about half a second of sympy)."""
     return _derive()
 
 

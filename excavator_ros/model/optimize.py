@@ -168,9 +168,8 @@ class Evaluation:
     cut_volume_m3: float = float("nan")
 
 
-def evaluate_path(arm: Arm, path: TipPath, shape: PathShape, objective: str, duration: float,
-                  rate_hz: float | None = None) -> Evaluation:
-    """Run a tip path through :func:`run_dig`; infeasible (off the pile, out of reach) -> value None."""
+def evaluate_path(arm: Arm, path: TipPath, shape: PathShape, objective: str) -> Evaluation:
+    """Run a sampled tip path through :func:`run_dig`; infeasible (off the pile, out of reach) -> value None."""
     cfg = arm.cfg
     volume = float(trajectories.cut_area(cfg, path.xz)[-1] * cfg.bucket.width_m)
     if abs(volume - cfg.bucket.capacity_m3) > VOLUME_TOLERANCE * cfg.bucket.capacity_m3:
@@ -178,7 +177,7 @@ def evaluate_path(arm: Arm, path: TipPath, shape: PathShape, objective: str, dur
                                        f"{cfg.bucket.capacity_m3} m^3 (the path leaves the pile)", path=path,
                           cut_volume_m3=volume)
     try:
-        result = run_dig(arm, profile=path.name, duration=duration, path=path, rate_hz=rate_hz)
+        result = run_dig(arm, duration=path.duration, path=path)
     except ValueError as exc:                                       # ReachError: reach, joint or stroke limit
         return Evaluation(shape, None, f"{type(exc).__name__}: {' '.join(str(exc).split())}", path=path,
                           cut_volume_m3=volume)
@@ -192,7 +191,7 @@ def evaluate(arm: Arm, shape: PathShape, objective: str, duration: float, rate_h
         path = shaped_path(arm.cfg, shape, duration, rate_hz, name=name)
     except ValueError as exc:
         return Evaluation(shape, None, f"{type(exc).__name__}: {exc}")
-    return evaluate_path(arm, path, shape, objective, duration, rate_hz)
+    return evaluate_path(arm, path, shape, objective)
 
 
 def paper_path_evaluations(arm: Arm, objective: str, duration: float,
@@ -200,7 +199,7 @@ def paper_path_evaluations(arm: Arm, objective: str, duration: float,
     """The paper's deep, medium and shallow paths (:func:`trajectories.paper_path`), run as they are."""
     cfg = arm.cfg
     return {profile: evaluate_path(arm, trajectories.paper_path(cfg, profile, duration, rate_hz),
-                                   PathShape.from_profile(cfg, profile), objective, duration, rate_hz)
+                                   PathShape.from_profile(cfg, profile), objective)
             for profile in trajectories.PROFILES}
 
 

@@ -173,11 +173,18 @@ class TipPath:
     def _spline(self) -> CubicSpline:
         return spline(self.t, np.column_stack((self.xz, self.phi)))
 
-    def derivatives(self) -> PathDerivatives:
-        """Velocity and acceleration of tip and bucket angle at the samples (the spline rule)."""
+    @cached_property
+    def _derivatives(self) -> PathDerivatives:
         first = self._spline(self.t, 1)
         second = self._spline(self.t, 2)
+        for array in (first, second):
+            array.setflags(write=False)
         return PathDerivatives(first[:, :2], second[:, :2], first[:, 2], second[:, 2])
+
+    def derivatives(self) -> PathDerivatives:
+        """Velocity and acceleration of tip and bucket angle at the samples (the spline rule; computed once,
+        returned read-only)."""
+        return self._derivatives
 
     def resample(self, rate_hz: float) -> "TipPath":
         """The same path (spline rule) at ``round(duration * rate_hz) + 1`` equally spaced samples."""
@@ -222,15 +229,21 @@ def _arc_speed(s: np.ndarray, length: float, depth: float) -> np.ndarray:
 
 
 def _face_coordinate_at(arc: np.ndarray, length: float, depth: float) -> np.ndarray:
-    """Invert S(s) = arc by Newton's method (monotone, smooth: converges in a few steps)."""
-    total = float(_arc_length(np.array(length), length, depth))
-    s = arc / total * length
-    for _ in range(50):
+    """Invert S(s) = arc by Newton's method, vectorised.
+
+    Start: linear interpolation in a 65-point table of S. Newton converges quadratically (the error after a
+    step is about |S''| / (2 S') times the square of the residual before it, and |S''| / (2 S') S(L) < 1 for
+    these curves), so a step taken from a residual below 1e-8 S(L) leaves an error far below 1e-13 S(L).
+    """
+    table_s = np.linspace(0.0, length, 65)
+    table_arc = _arc_length(table_s, length, depth)
+    s = np.interp(arc, table_arc, table_s)
+    for _ in range(20):
         residual = _arc_length(s, length, depth) - arc
         s = np.clip(s - residual / _arc_speed(s, length, depth), 0.0, length)
-        if np.max(np.abs(residual)) < 1e-13 * total:
-            break
-    return s
+        if np.max(np.abs(residual)) < 1e-8 * table_arc[-1]:
+            return s
+    raise RuntimeError("arc-length inversion did not converge")  # unreachable for a monotone S(s)
 
 
 def paper_path(cfg, profile: str, duration: float | None = None, rate_hz: float | None = None) -> TipPath:
@@ -250,8 +263,9 @@ def paper_path(cfg, profile: str, duration: float | None = None, rate_hz: float 
 
     t = np.linspace(0.0, duration, sample_count(duration, rate_hz))
     fraction = t / duration
-    speed = float(_arc_length(np.array(length), length, depth)) / duration
-    s = _face_coordinate_at(fraction * float(_arc_length(np.array(length), length, depth)), length, depth)
+    total_arc = float(_arc_length(np.array(length), length, depth))
+    speed = total_arc / duration
+    s = _face_coordinate_at(fraction * total_arc, length, depth)
 
     _, u, n = face_axes(cfg)
     wave = math.pi / length

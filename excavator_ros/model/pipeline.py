@@ -1,0 +1,176 @@
+"""The offline dig: tip path -> displacement condition -> soil load -> mixed condition, in one vectorised call.
+
+:func:`run_dig` is what ``excavator dig`` computes through the ROS graph, without ROS:
+
+1. the tip path: a paper path of section 3.1 (:func:`trajectories.paper_path`) or a user path;
+2. condition (b), displacement (:func:`conditions.displacement`): inverse kinematics (eqs. 7-12, 16-17) and
+   the cylinder maps (eqs. 13-15, 20-22) -> ``q, qd, qdd, c, cd, cdd``;
+3. the digging load of the commanded tip path against the muck pile (:func:`soil.resistance`, eq. 4), and
+   the weight of the material cut so far;
+4. condition (c), mixed (:func:`conditions.mixed`): joints from the cylinder lengths, inverse dynamics
+   (eqs. 1-3), cylinder forces, chamber pressures, pin forces A/B/C, power (eqs. 5-6) and energy.
+
+Every step works on the whole run at once (no Python loop over samples). Pass an :class:`Arm` rather than
+a config when running many digs: the Arm (URDF, Pinocchio model and data) is then built once.
+
+:func:`mixed_from_cylinders` is what the simulator node does with a received ``cylinder_trajectory``: joints
+from the lengths, the tip path by forward kinematics, the soil load of that tip path, the mixed condition.
+
+``condition="force"`` runs condition (a) open loop: the cylinder forces the mixed condition needs for the
+path drive the forward dynamics (:func:`conditions.force`, RK4, soil load coupled to the simulated tip);
+the achieved motion is then evaluated like a received cylinder trajectory and ``drift_m`` is how far the tip
+ended up from the commanded path.
+
+Loads reported: ``digging_force_xz`` is the eq. (4) resistance acting on the bucket at the tip;
+``bucket_load_xz`` adds the weight of the material held, ``[0, -m g]`` (the topic table's bucket_load).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from excavator_ros.model import analysis, conditions, cylinders, kinematics, soil, trajectories
+from excavator_ros.model.arm import Arm
+from excavator_ros.model.config import ExcavatorConfig
+from excavator_ros.model.trajectories import PathError, TipPath
+
+CONDITIONS = ("mixed", "force")
+
+
+@dataclass(frozen=True, eq=False)
+class DigResult:
+    """Every time series of a dig at the samples ``t`` (N,), SI units, base_link axes.
+
+    Joint arrays (N, 3) boom/stick/bucket joint; cylinder arrays (N, 3) boom/stick/bucket cylinder.
+    ``pin_force``: "A", "B", "C" -> (N, 6) wrench on the child body at its pin. ``tip_commanded_xz`` is the
+    commanded tip at ``t`` (None when no path was given), ``commanded`` the commanded path itself.
+    ``drift_m`` (force condition): achieved - commanded tip distance at the end.
+    """
+
+    cfg: ExcavatorConfig
+    profile: str
+    condition: str
+    duration_s: float
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    c: np.ndarray
+    cd: np.ndarray
+    cdd: np.ndarray
+    tau: np.ndarray
+    cylinder_force: np.ndarray
+    chamber_pressure: np.ndarray
+    pin_force: dict[str, np.ndarray]
+    tip_xz: np.ndarray
+    tip_commanded_xz: np.ndarray | None
+    commanded: TipPath | None
+    digging_force_xz: np.ndarray
+    bucket_load_xz: np.ndarray
+    cut_volume: np.ndarray
+    payload_mass: np.ndarray
+    power: np.ndarray
+    total_power: np.ndarray
+    cylinder_energy: np.ndarray
+    energy: np.ndarray
+    soil_load: soil.SoilLoad
+    drift_m: float | None = None
+
+    def to_series(self) -> analysis.RunSeries:
+        """The run as an :class:`analysis.RunSeries` (what a bag of the same run gives)."""
+        return analysis.RunSeries(
+            t=self.t, joint_position=self.q, joint_velocity=self.qd, joint_effort=self.tau,
+            cylinder_length=self.c, cylinder_rate=self.cd, cylinder_force=self.cylinder_force, power=self.power,
+            tip_xz=self.tip_xz,
+            commanded_t=None if self.commanded is None else self.commanded.t,
+            commanded_tip_xz=None if self.commanded is None else self.commanded.xz,
+            digging_force_xz=self.digging_force_xz, bucket_load_xz=self.bucket_load_xz, pin_force=self.pin_force,
+            profile=self.profile, duration_s=self.duration_s, condition=self.condition)
+
+    def summary(self) -> dict[str, Any]:
+        """The summary.json metrics (:func:`analysis.summarize`)."""
+        return analysis.summarize(self.to_series(), self.cfg)
+
+
+def _arm(cfg_or_arm: ExcavatorConfig | Arm) -> Arm:
+    return cfg_or_arm if isinstance(cfg_or_arm, Arm) else Arm.from_config(cfg_or_arm)
+
+
+def dig_path(cfg: ExcavatorConfig, profile: str = "medium", duration: float | None = None,
+             path: TipPath | str | os.PathLike | None = None, rate_hz: float | None = None) -> TipPath:
+    """The commanded tip path of a dig: the paper path ``profile``, or ``path`` (a TipPath or a path file)
+    resampled at ``rate_hz`` when given. A ``duration`` that contradicts the user path is refused."""
+    if path is None:
+        return trajectories.paper_path(cfg, profile, duration, rate_hz)
+    tip_path = path if isinstance(path, TipPath) else trajectories.load_path_file(path)
+    if duration is not None and not np.isclose(duration, tip_path.duration, rtol=1e-9, atol=0.0):
+        raise PathError(f"duration = {duration}: the path {tip_path.name!r} lasts {tip_path.duration} s")
+    return tip_path if rate_hz is None else tip_path.resample(rate_hz)
+
+
+def _result(arm: Arm, mixed: conditions.MixedResult, load: soil.SoilLoad, tip_xz: np.ndarray,
+            commanded: TipPath | None, profile: str, condition: str, drift_m: float | None = None) -> DigResult:
+    """A DigResult from the mixed condition, the soil load it used and the achieved tip."""
+    weight = np.zeros_like(load.force_xz)
+    weight[:, 1] = -arm.cfg.gravity_m_s2 * load.payload_mass
+    tip_commanded = None
+    if commanded is not None:
+        tip_commanded = trajectories.spline(commanded.t, commanded.xz)(
+            np.clip(mixed.t, commanded.t[0], commanded.t[-1]))
+    duration = commanded.duration if commanded is not None else float(mixed.t[-1] - mixed.t[0])
+    return DigResult(
+        cfg=arm.cfg, profile=profile, condition=condition, duration_s=duration,
+        t=mixed.t, q=mixed.q, qd=mixed.qd, qdd=mixed.qdd, c=mixed.c, cd=mixed.cd, cdd=mixed.cdd, tau=mixed.tau,
+        cylinder_force=mixed.cylinder_force, chamber_pressure=mixed.chamber_pressure, pin_force=mixed.pin_force,
+        tip_xz=tip_xz, tip_commanded_xz=tip_commanded, commanded=commanded,
+        digging_force_xz=load.force_xz, bucket_load_xz=load.force_xz + weight,
+        cut_volume=load.cut_volume, payload_mass=load.payload_mass,
+        power=mixed.power, total_power=mixed.total_power, cylinder_energy=mixed.cylinder_energy,
+        energy=mixed.energy, soil_load=load, drift_m=drift_m)
+
+
+def mixed_from_cylinders(arm: Arm, t, c, cd, cdd, *, commanded: TipPath | None = None, profile: str = "custom",
+                         condition: str = "mixed") -> DigResult:
+    """The mixed condition of a cylinder trajectory (what the simulator does with ``cylinder_trajectory``):
+    joints from lengths -> tip path (forward kinematics) -> soil load (eq. 4) -> forces, pins, power.
+
+    ``commanded``: the commanded tip path, if known (for the tip error). ReachError outside a stroke.
+    """
+    q, qd = cylinders.joints_from_lengths(arm, c, cd)[:2]
+    tip_xz = kinematics.tip_position(arm, q)
+    load = soil.resistance(arm.cfg, t, tip_xz, kinematics.tip_velocity(arm, q, qd), q.sum(axis=-1))
+    mixed = conditions.mixed(arm, t, c, cd, cdd, load)
+    return _result(arm, mixed, load, tip_xz, commanded, profile, condition)
+
+
+def run_dig(cfg_or_arm: ExcavatorConfig | Arm, profile: str = "medium", duration: float | None = None,
+            path: TipPath | str | os.PathLike | None = None, rate_hz: float | None = None,
+            condition: str = "mixed") -> DigResult:
+    """One dig without ROS: path -> displacement -> soil -> mixed (module docstring).
+
+    ``profile`` deep | medium | shallow (ignored when ``path`` is given: the result is named after the
+    path); ``duration`` default digging.standard_duration_s; ``rate_hz`` default digging.sample_rate_hz for
+    paper paths, the path's own samples for user paths; ``condition`` "mixed" or "force".
+    PathError / ReachError / ValueError name the bad input.
+    """
+    if condition not in CONDITIONS:
+        raise ValueError(f"condition = {condition!r}: unknown: choose one of {', '.join(CONDITIONS)}")
+    arm = _arm(cfg_or_arm)
+    commanded = dig_path(arm.cfg, profile, duration, path, rate_hz)
+    motion = conditions.displacement(arm, commanded)
+    load = soil.resistance(arm.cfg, commanded.t, commanded.xz, commanded.derivatives().vel, commanded.phi)
+    mixed = conditions.mixed(arm, motion.t, motion.c, motion.cd, motion.cdd, load)
+    result = _result(arm, mixed, load, kinematics.tip_position(arm, mixed.q), commanded, commanded.name, "mixed")
+    return result if condition == "mixed" else _run_force(arm, result)
+
+
+def _run_force(arm: Arm, reference: DigResult) -> DigResult:
+    """Condition (a) open loop with the cylinder forces of the mixed ``reference`` run of the same path."""
+    forced = conditions.force(arm, reference.t, reference.cylinder_force, reference.q[0], reference.qd[0],
+                              conditions.SoilCoupledLoad(arm))
+    result = mixed_from_cylinders(arm, forced.t, forced.c, forced.cd, forced.cdd, commanded=reference.commanded,
+                                  profile=reference.profile, condition="force")
+    return replace(result, drift_m=float(np.linalg.norm(result.tip_xz[-1] - result.tip_commanded_xz[-1])))
