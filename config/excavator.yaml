@@ -110,7 +110,7 @@ material:
 
 soil:
   # Alekseeva resistance, eq. (4). "table2" is the paper's Table 2 taken literally in SI:
-  # k_s in Pa, epsilon in N/m^3 (the paper's kg/(m^2 s^2)), N in N. It gives a resistance of a few kN.
+  # k_s in Pa, epsilon in N/m^3 (the paper's kg/(m^2 s^2)), N in N. On the three paper paths it peaks at only 0.35-0.45 kN (almost all filling term).
   active: table2
   sets:
     table2:

@@ -96,6 +96,10 @@ def test_run_series_rejects_mismatched_shapes(cfg):
         RunSeries(**{**fields, "pin_force": {"C": np.zeros((good.t.size, 4))}})
     with pytest.raises(ValueError, match="both or neither"):
         RunSeries(**{**fields, "commanded_t": None})
+    with pytest.raises(ValueError, match=r"commanded path: t\[1\]"):
+        RunSeries(**{**fields, "commanded_t": np.zeros(good.commanded_t.size)})
+    with pytest.raises(ValueError, match="commanded path: xz has shape"):
+        RunSeries(**{**fields, "commanded_tip_xz": good.commanded_tip_xz[:-1]})
 
 
 def synthetic_summary(profile, duration, peak_total, energy_total):

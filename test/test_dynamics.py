@@ -141,10 +141,16 @@ def test_forward_dynamics_inverts_inverse_dynamics(arm, solved, backend):
     np.testing.assert_allclose(back, qdd, rtol=1e-8, atol=1e-8)
 
 
-def test_single_sample_is_a_batch_of_one(arm, solved):
+def test_single_sample_keeps_its_shape(arm, solved):
     q, qd, qdd, tip, payload, results = solved
-    one = dynamics.inverse_dynamics(arm, q[3], qd[3], qdd[3], tip[3], payload[3])
-    np.testing.assert_allclose(one.tau[0], results["vectorized"].tau[3], rtol=1e-12)
+    for backend in dynamics.BACKENDS:
+        one = dynamics.inverse_dynamics(arm, q[3], qd[3], qdd[3], tip[3], payload[3], backend=backend)
+        assert one.tau.shape == (3,) and one.pin_force["B"].shape == (6,)
+        np.testing.assert_allclose(one.tau, results[backend].tau[3], rtol=1e-12)
+        np.testing.assert_allclose(one.pin_force["B"], results[backend].pin_force["B"][3], rtol=1e-12, atol=1e-6)
+        qdd_one = dynamics.forward_dynamics(arm, q[3], qd[3], one.cylinder_force, tip[3], payload[3], backend=backend)
+        assert qdd_one.shape == (3,)
+        np.testing.assert_allclose(qdd_one, qdd[3], rtol=1e-8, atol=1e-8)
 
 
 def test_chamber_pressures_use_head_side_pushing_and_annulus_pulling(arm):

@@ -69,8 +69,8 @@ def _header(t: float, frame: str = ""):
 
 def _joint_state(t: float, names, position, velocity, effort):
     return TYPESTORE.types["sensor_msgs/msg/JointState"](
-        header=_header(t), name=list(names), position=np.asarray(position, dtype=np.float64),
-        velocity=np.asarray(velocity, dtype=np.float64), effort=np.asarray(effort, dtype=np.float64))
+        header=_header(t), name=list(names), position=np.array(position, dtype=np.float64),
+        velocity=np.array(velocity, dtype=np.float64), effort=np.array(effort, dtype=np.float64))
 
 
 def _vector(xyz):

@@ -37,6 +37,7 @@ from excavator_ros.cli.errors import (  # noqa: E402
     load_cli_arm,
     one_line,
     require_new_dir,
+    without_subject,
 )
 from excavator_ros.io import bags  # noqa: E402
 from excavator_ros.model import analysis, kinematics, trajectories  # noqa: E402
@@ -482,11 +483,12 @@ def report_bag(bag_dir: Path, out_dir: Path, arm: Arm) -> dict[str, Any]:
     """Read ``bag_dir`` and write its report into the new folder ``out_dir``; return the summary."""
     try:
         series = series_from_bag(bag_dir, arm)
-    except bags.BagError as exc:
-        raise CliError("BAG", bag_dir, f"{one_line(exc)} (if it was cut short, try `excavator bag-repair "
-                                       f"{bag_dir}`)") from exc
-    except ValueError as exc:
-        raise CliError("BAG", bag_dir, one_line(exc)) from exc
+    except ValueError as exc:             # BagError, a missing topic, samples that do not fit a RunSeries
+        problem = without_subject(one_line(exc), bag_dir)
+        has_storage = any(bag_dir.glob("*.mcap")) or any(bag_dir.glob("*.db3"))
+        if isinstance(exc, bags.BagError) and has_storage and "bag-repair" not in problem:
+            problem += f" (if its recording was cut short, try `excavator bag-repair {bag_dir}`)"
+        raise CliError("BAG", bag_dir, problem) from exc
     return write_report(series, arm, out_dir)
 
 

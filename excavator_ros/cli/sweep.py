@@ -61,8 +61,10 @@ POINTS_DIR = "points"
 RUN_LOG = "runs.jsonl"
 RESULTS_STEM = "results"
 RUN_COLUMN = "run"
-#: The metrics plotted against every swept parameter (summary.json keys, flattened).
-PLOTTED_METRICS = ("energy_J.total", "peak_power_W.total")
+#: The metrics plotted against every swept parameter (summary.json keys, flattened) and their axis titles.
+PLOTTED_METRICS = {"energy_J.total": "total energy (J)", "peak_power_W.total": "peak total power (W)"}
+#: Most lines (one per combination of the other swept parameters' values) a plot draws with a legend.
+MAX_LEGEND_GROUPS = 8
 DEFAULT_WORKERS = 2
 
 
@@ -226,30 +228,44 @@ def _file_safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 
 
+def _label(value: Any) -> str:
+    return json.dumps(value) if isinstance(value, list) else str(value)
+
+
 def plot_metrics(out: Path, rows: Sequence[Mapping[str, Any]], parameters: Sequence[str]) -> list[Path]:
-    """One PNG per swept parameter: each plotted metric against it (numbers on a scale, else categories)."""
+    """One PNG per swept parameter: each plotted metric against it (numbers on a scale, else categories).
+
+    Points that share the values of the other swept parameters are joined by a line (up to
+    ``MAX_LEGEND_GROUPS`` groups; more are drawn as plain markers).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     good = [row for row in rows if not row[ERROR_COLUMN] and all(m in row for m in PLOTTED_METRICS)]
-    if not good:
-        return []
     written = []
-    for key in parameters:
-        values = [row[key] for row in good]
-        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
-        labels = list(dict.fromkeys(json.dumps(v) if isinstance(v, list) else str(v) for v in values))
-        x = values if numeric else [labels.index(json.dumps(v) if isinstance(v, list) else str(v)) for v in values]
-        figure, axes = plt.subplots(1, len(PLOTTED_METRICS), figsize=(5.0 * len(PLOTTED_METRICS), 4.0))
-        for axis, metric in zip(axes, PLOTTED_METRICS):
-            axis.plot(x, [row[metric] for row in good], "o")
+    for key in parameters if good else ():
+        numeric = all(isinstance(row[key], (int, float)) and not isinstance(row[key], bool) for row in good)
+        categories = list(dict.fromkeys(_label(row[key]) for row in good))
+        others = [name for name in parameters if name != key]
+        groups: dict[str, list[Mapping[str, Any]]] = {}
+        for row in good:
+            groups.setdefault(", ".join(f"{name}={_label(row[name])}" for name in others), []).append(row)
+        joined = len(groups) <= MAX_LEGEND_GROUPS
+        figure, axes = plt.subplots(1, len(PLOTTED_METRICS), figsize=(5.5 * len(PLOTTED_METRICS), 4.0))
+        for axis, (metric, title) in zip(axes, PLOTTED_METRICS.items()):
+            for label, members in groups.items():
+                members = sorted(members, key=lambda row: row[key] if numeric else categories.index(_label(row[key])))
+                x = [row[key] if numeric else categories.index(_label(row[key])) for row in members]
+                axis.plot(x, [row[metric] for row in members], "o-" if joined else "o", label=label or None)
             axis.set_xlabel(key)
-            axis.set_ylabel(metric.replace("_J", " (J)").replace("_W", " (W)"))
+            axis.set_ylabel(title)
             axis.grid(True, alpha=0.3)
             if not numeric:
-                axis.set_xticks(range(len(labels)), labels)
+                axis.set_xticks(range(len(categories)), categories)
+            if joined and others:
+                axis.legend(fontsize="small")
         figure.suptitle(f"sweep: {len(good)} points")
         figure.tight_layout()
         path = out / f"energy_power_vs_{_file_safe(key)}.png"

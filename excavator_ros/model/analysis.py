@@ -11,6 +11,10 @@ from the offline pipeline (``DigResult.to_series()``) or from a recorded bag (cl
 * ``peak_force_N`` / ``peak_force_time_s``: max |F| of each cylinder and when it happens;
 * ``peak_power_W`` / ``energy_J``: per cylinder, eq. (5) ``P = |F c_dot|``, and their sum, eq. (6);
   energy is the trapezoid integral of power (:func:`dynamics.energy`);
+* ``peak_force_fraction``, ``start_force_N``, ``end_force_N``: when the peak falls (fraction of the run) and
+  |F| at the first and last sample (for the claim of Figure 9);
+* ``tip_path_length_m``, ``peak_digging_force_N``, ``peak_bucket_load_N``, ``peak_pin_force_N``: length of the
+  achieved tip polyline and the largest load magnitudes (pins: the in-plane force);
 * ``drift_m`` (force condition only): distance between achieved and commanded tip at the end of the run,
   where open-loop drift has accumulated.
 
@@ -28,7 +32,6 @@ import numpy as np
 from excavator_ros.model import dynamics, soil, trajectories
 from excavator_ros.model.config import CYLINDER_NAMES, load_config
 
-PIN_NAMES = ("A", "B", "C")
 #: "Peak around the middle of the trajectory" (Figure 9): the peak lies in the middle third of the run.
 MIDDLE_BAND = (1.0 / 3.0, 2.0 / 3.0)
 #: A rise and a fall count when start and end force are below this fraction of the peak.
@@ -71,8 +74,8 @@ class RunSeries:
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, (list, tuple, np.ndarray)):
-                setattr(self, f.name, np.asarray(value, dtype=float))
-        self.pin_force = {name: np.asarray(value, dtype=float) for name, value in self.pin_force.items()}
+                setattr(self, f.name, np.ascontiguousarray(value, dtype=float))
+        self.pin_force = {name: np.ascontiguousarray(value, dtype=float) for name, value in self.pin_force.items()}
         self.validate()
 
     def validate(self) -> None:
@@ -95,9 +98,9 @@ class RunSeries:
                 raise ValueError(f"RunSeries.pin_force[{name!r}] has shape {value.shape}: must be ({n}, 2|6)")
         if (self.commanded_t is None) != (self.commanded_tip_xz is None):
             raise ValueError("RunSeries.commanded_t and commanded_tip_xz: give both or neither")
-        if self.commanded_t is not None and self.commanded_tip_xz.shape != (self.commanded_t.shape[0], 2):
-            raise ValueError(f"RunSeries.commanded_tip_xz has shape {self.commanded_tip_xz.shape}: "
-                             f"must be ({self.commanded_t.shape[0]}, 2)")
+        if self.commanded_t is not None:
+            trajectories.check_samples("RunSeries commanded path", self.commanded_t, self.commanded_tip_xz,
+                                       np.zeros(self.commanded_t.shape[:1]))
 
     @property
     def total_power(self) -> np.ndarray:

@@ -1,8 +1,9 @@
 """The paper's three simulation conditions (section 2, "Simulation"), each a plain function.
 
 (a) ``force``: cylinder forces and a digging load are applied and the time response is measured: forward
-    dynamics ``pinocchio.aba`` with ``tau = J_c^T F`` (``dynamics.forward_dynamics``) integrated by the
-    classical fixed-step Runge-Kutta 4 method; the integration step is independent of the output rate
+    dynamics ``pinocchio.aba`` under ``tau = J_c^T F`` (``dynamics.forward_dynamics``: the cylinders' end
+    forces enter as ``fext``, which is ``J_c^T F`` by virtual work) integrated by the classical fixed-step
+    Runge-Kutta 4 method; the integration step is independent of the output rate
     (each output interval is split into equal steps no longer than ``dt``). Outputs joint and cylinder
     displacement, velocity and acceleration.
 (b) ``displacement``: a bucket-tip trajectory is prescribed; inverse kinematics (``kinematics.inverse_motion``,
@@ -246,7 +247,7 @@ def force(arm, t, cylinder_force, q0, qd0, load_fn: LoadFunction | None = None, 
 
     def acceleration(time: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         tip, payload = load_fn(time, q, qd)
-        return dynamics.forward_dynamics(arm, q, qd, force_at(time), tip, payload)[0]
+        return dynamics.forward_dynamics(arm, q, qd, force_at(time), tip, payload)
 
     q = np.empty((t.size, 3))
     qd = np.empty((t.size, 3))

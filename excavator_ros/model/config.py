@@ -47,7 +47,18 @@ XZ = Tuple[float, float]
 
 class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
     """Safe loader (libyaml when available) that also reads YAML 1.2 floats such as ``1.850e5``
-    (YAML 1.1 wants ``1.850e+5``)."""
+    (YAML 1.1 wants ``1.850e+5``) and refuses a key given twice in one mapping (PyYAML would silently
+    keep the last value, so a pasted duplicate would override a number unseen)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if isinstance(key, typing.Hashable) and key in seen:
+                raise yaml.constructor.ConstructorError(None, None, f"duplicated key {key!r}",
+                                                        key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 _Loader.add_implicit_resolver(
@@ -83,6 +94,11 @@ def _positive(v: float) -> Optional[str]:
 
 def _non_negative(v: float) -> Optional[str]:
     return None if v >= 0 else "must be >= 0"
+
+
+def _friction_coefficient(v: float) -> Optional[str]:
+    """A soil-steel friction coefficient: 0 <= mu <= 1."""
+    return _non_negative(v) or (None if v <= 1.0 else "must be <= 1 (a soil-steel friction coefficient)")
 
 
 def _open_interval(lo: float, hi: float, text: str) -> Check:
@@ -222,7 +238,7 @@ class SoilSet:
     """Alekseeva coefficients of eq. (4)."""
     k_p: float = _spec(_positive)
     k_s_Pa: float = _spec(_non_negative)
-    mu: float = _spec(_non_negative)
+    mu: float = _spec(_friction_coefficient)
     N_N: float = _spec(_non_negative)
     epsilon_N_m3: float = _spec(_non_negative)
 
@@ -425,7 +441,7 @@ def load_config(path: Optional[os.PathLike | str] = None,
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(shown, "", f"malformed YAML{where}: {problem}") from None
+        raise ConfigError(shown, "", " ".join(f"malformed YAML{where}: {problem}".split())) from None
     source = shown
     if overrides:
         if not isinstance(raw, dict):

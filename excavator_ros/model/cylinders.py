@@ -29,7 +29,7 @@ import numpy as np
 
 from .arm import Arm
 from .config import CylinderConfig
-from .kinematics import (ReachError, check_joint_limits, joint_origins, link_angles, point_acceleration,
+from .kinematics import (ReachError, check_finite, check_joint_limits, joint_origins, link_angles, point_acceleration,
                          point_jacobian, point_position, point_velocity, solve_batched, wrap_to_limits)
 
 
@@ -157,11 +157,15 @@ def joints_from_lengths(arm: Arm, c: np.ndarray, cd: Optional[np.ndarray] = None
 
     Returns q (..., 3) when only ``c`` is given, else (q, qd, qdd) with qd = J_c^-1 cd and
     qdd = J_c^-1 (cdd - beta(q, qd)) (qdd is None without ``cdd``). ReachError for the first sample
-    outside a stroke ("stroke"), that cannot be assembled ("no assembly") or outside the joint limits.
+    outside a stroke ("stroke"), that cannot be assembled ("no assembly") or outside the joint limits,
+    or whose c, cd or cdd holds a NaN or inf ("not finite").
     """
     c = np.asarray(c, dtype=np.float64)
-    stroke_check(arm, c)
     describe = _describe_lengths(c.reshape(-1, 3), arm.cylinder_names)
+    given_rates = {name: np.broadcast_to(np.asarray(v, dtype=np.float64), c.shape).reshape(-1, 3)
+                   for name, v in (("cd", cd), ("cdd", cdd)) if v is not None}
+    check_finite(describe, c=c.reshape(-1, 3), **given_rates)
+    stroke_check(arm, c)
     sense = senses(arm)
     q = np.zeros(c.shape)
     for i in range(3):

@@ -56,11 +56,11 @@ class NEResult:
 
 
 # ---------------------------------------------------------------------------------------------- inputs
-def _batch(q, qd, qdd=None) -> tuple[np.ndarray, ...]:
-    """Broadcast joint arrays to a common (N, 3) batch."""
-    arrays = [np.asarray(a, dtype=float) for a in (q, qd, qdd) if a is not None]
+def _batch(*arrays) -> tuple[tuple[int, ...], tuple[np.ndarray, ...]]:
+    """The common leading shape of (..., 3) arrays and the arrays as one (N, 3) batch."""
+    arrays = [np.asarray(a, dtype=float) for a in arrays]
     shape = np.broadcast_shapes(*(a.shape for a in arrays))
-    return tuple(np.broadcast_to(a, shape).reshape(-1, 3) for a in arrays)
+    return shape[:-1], tuple(np.broadcast_to(a, shape).reshape(-1, 3) for a in arrays)
 
 
 def _loads(n: int, tip_force, payload_mass) -> tuple[np.ndarray, np.ndarray]:
@@ -194,22 +194,24 @@ def _inverse_vectorized(arm, q, qd, qdd, tip_force, payload_mass) -> tuple[np.nd
 
 def inverse_dynamics(arm, q, qd, qdd, tip_force=None, payload_mass=None, backend: str = "vectorized"
                      ) -> NEResult:
-    """Joint torques, cylinder forces and pin wrenches A, B, C for a batch (N, 3) (or one sample (3,),
-    returned as N = 1). ``tip_force`` (N, 2) / (2,) on the bucket tip, ``payload_mass`` (N,) / scalar."""
+    """Joint torques, cylinder forces and pin wrenches A, B, C for one sample (3,) or a batch (N, 3) (the
+    results keep that leading shape). ``tip_force`` (..., 2) on the bucket tip, ``payload_mass`` (...)."""
     _check_backend(backend)
-    q, qd, qdd = _batch(q, qd, qdd)
-    tip, payload = _loads(q.shape[0], tip_force, payload_mass)
+    shape, (q, qd, qdd) = _batch(q, qd, qdd)
+    tip, payload = _loads(q.shape[0], np.reshape(tip_force, (-1, 2)) if tip_force is not None else None,
+                          np.reshape(payload_mass, -1) if payload_mass is not None else None)
     solve = _inverse_vectorized if backend == "vectorized" else _inverse_pinocchio
     tau, transmitted = solve(arm, q, qd, qdd, tip, payload)
     force = cylinder_forces(arm, q, tau)
     pins = transmitted - crossing_cylinder_wrenches(arm, q, force)
-    return NEResult(tau=tau, cylinder_force=force, pin_force={name: pins[:, k] for k, name in enumerate(PIN_NAMES)})
+    return NEResult(tau=tau.reshape(shape + (3,)), cylinder_force=force.reshape(shape + (3,)),
+                    pin_force={name: pins[:, k].reshape(shape + (6,)) for k, name in enumerate(PIN_NAMES)})
 
 
 # --------------------------------------------------------------------------------- forward dynamics
 def forward_dynamics(arm, q, qd, cylinder_force, tip_force=None, payload_mass=None, backend: str = "pinocchio"
                      ) -> np.ndarray:
-    """Joint accelerations (N, 3) under cylinder forces ``F`` (``tau = J_c^T F``) and the loads.
+    """Joint accelerations (..., 3) under cylinder forces ``F`` (``tau = J_c^T F``) and the loads.
 
     ``backend="pinocchio"`` (default, fastest for the single samples of a time-stepper) runs
     ``pinocchio.aba`` per sample with the cylinders' pairs of end forces in ``fext`` (whose generalised force
@@ -217,11 +219,13 @@ def forward_dynamics(arm, q, qd, cylinder_force, tip_force=None, payload_mass=No
     ``M qdd = J_c^T F - h`` for the whole batch.
     """
     _check_backend(backend)
-    q, qd, cylinder_force = _batch(q, qd, cylinder_force)
-    tip, payload = _loads(q.shape[0], tip_force, payload_mass)
+    shape, (q, qd, cylinder_force) = _batch(q, qd, cylinder_force)
+    tip, payload = _loads(q.shape[0], np.reshape(tip_force, (-1, 2)) if tip_force is not None else None,
+                          np.reshape(payload_mass, -1) if payload_mass is not None else None)
     if backend == "vectorized":
         tau = joint_torques(arm, q, cylinder_force)
-        return kane.forward_dynamics(kane.KaneParameters.from_arm(arm), q, qd, tau, tip, payload)
+        qdd = kane.forward_dynamics(kane.KaneParameters.from_arm(arm), q, qd, tau, tip, payload)
+        return qdd.reshape(shape + (3,))
     model, data = arm.model, arm.data
     qdd = np.empty_like(q)
     no_torque = np.zeros(3)
@@ -229,12 +233,12 @@ def forward_dynamics(arm, q, qd, cylinder_force, tip_force=None, payload_mass=No
         pinocchio.forwardKinematics(model, data, q[k])
         fext = external_forces(arm, tip[k], float(payload[k]), cylinder_force[k])
         qdd[k] = pinocchio.aba(model, data, q[k], qd[k], no_torque, fext)
-    return qdd
+    return qdd.reshape(shape + (3,))
 
 
 def mechanical_energy(arm, q, qd) -> tuple[np.ndarray, np.ndarray]:
     """Kinetic and potential energy (N,) J of the arm (Pinocchio), potential from base_link z = 0."""
-    q, qd = _batch(q, qd)
+    _, (q, qd) = _batch(q, qd)
     kinetic = np.array([pinocchio.computeKineticEnergy(arm.model, arm.data, qk, vk) for qk, vk in zip(q, qd)])
     potential = np.array([pinocchio.computePotentialEnergy(arm.model, arm.data, qk) for qk in q])
     return kinetic, potential

@@ -43,7 +43,8 @@ class ReachError(ValueError):
     """A target the arm cannot reach: out of reach, joint limit or cylinder stroke.
 
     Attributes: ``index`` (flat sample index), ``reason`` (short category such as "too far", "too close",
-    "joint limit", "stroke", "no assembly"), ``name`` (joint or cylinder concerned, or None), ``value``.
+    "joint limit", "stroke", "no assembly", "not finite"), ``name`` (joint or cylinder concerned, or the
+    input holding a NaN/inf, else None), ``value``.
     """
 
     def __init__(self, index: int, reason: str, message: str, name: Optional[str] = None,
@@ -210,6 +211,19 @@ def limit_violation(arm: Arm, q: np.ndarray) -> Optional[Tuple[int, int]]:
     return None if index < 0 else (index, int(np.flatnonzero(bad[index])[0]))
 
 
+def check_finite(describe, **arrays: np.ndarray) -> None:
+    """ReachError (reason "not finite") for the first sample holding a NaN or inf in any of ``arrays``
+    (each (N, ...) with the same leading N), naming the array: a NaN compares False with every bound, so
+    without this check it would pass the reach, stroke and limit checks and come out as NaN angles."""
+    for name, values in arrays.items():
+        flat = np.asarray(values, dtype=np.float64)
+        flat = flat.reshape(flat.shape[0], -1) if flat.ndim else flat.reshape(1, 1)
+        index = _first(~np.isfinite(flat).all(axis=1))
+        if index >= 0:
+            raise ReachError(index, "not finite", f"{describe(index)}: {name} = "
+                             f"{np.array2string(flat[index], precision=6)}: must be finite", name, None)
+
+
 def check_joint_limits(arm: Arm, q: np.ndarray, describe) -> None:
     """ReachError (reason "joint limit") for the first sample outside the joint limits.
 
@@ -246,6 +260,7 @@ def inverse(arm: Arm, tip_xz: np.ndarray, phi: np.ndarray) -> np.ndarray:
         x, z = tip.reshape(-1, 2)[i]
         return f"point {i} (x={x:.6g}, z={z:.6g}, pitch={phi.reshape(-1)[i]:.6g})"
 
+    check_finite(describe, tip_xz=tip.reshape(-1, 2), phi=phi.reshape(-1))
     flat_r = r.reshape(-1)
     failures = [(index, reason, bound, relation) for index, reason, bound, relation in (
         (_first(flat_r > l1 + l2), "too far", l1 + l2, "more than l1 + l2"),
@@ -283,6 +298,8 @@ def inverse_motion(arm: Arm, tip_xz, tip_vel, tip_acc, phi, phid, phidd
     acc = np.broadcast_to(np.asarray(tip_acc, dtype=np.float64), shape + (2,))
     phid = np.broadcast_to(np.asarray(phid, dtype=np.float64), shape)
     phidd = np.broadcast_to(np.asarray(phidd, dtype=np.float64), shape)
+    check_finite(lambda i: f"point {i}", tip_vel=vel.reshape(-1, 2), tip_acc=acc.reshape(-1, 2),
+                 phid=phid.reshape(-1), phidd=phidd.reshape(-1))
     qd = solve_batched(jac, np.concatenate([vel, phid[..., None]], axis=-1))
     bias = tip_acceleration(arm, q, qd, np.zeros_like(qd))
     qdd = solve_batched(jac, np.concatenate([acc - bias, phidd[..., None]], axis=-1))

@@ -38,6 +38,7 @@ from excavator_ros.nodes.common import (
     SetupError,
     TopicSpec,
     declare,
+    final_log,
     json_status,
     run_node,
 )
@@ -85,7 +86,7 @@ class BagRecorder(Node):
         self.bag_path = bag_path
         self._known = {self.resolve_topic_name(name): spec for name, spec in TOPICS.items()}
         self._pending = []      # resolved names of topics whose type is not known yet
-        self._subscriptions = []
+        self._recorders = []
         for name in dict.fromkeys(p["topics"]):
             resolved = self.resolve_topic_name(name)
             if resolved in self._known:
@@ -110,7 +111,7 @@ class BagRecorder(Node):
         def on_message(data: bytes) -> None:
             write(resolved, cdr_leading_time_ns(data) if stamped else clock.now().nanoseconds, data)
 
-        self._subscriptions.append(self.create_subscription(spec.msg_class, resolved, on_message, spec.qos,
+        self._recorders.append(self.create_subscription(spec.msg_class, resolved, on_message, spec.qos,
                                                             raw=True))
 
     def _tick(self) -> None:
@@ -134,7 +135,7 @@ class BagRecorder(Node):
     def destroy_node(self) -> None:
         """Close the bag (summary + metadata.yaml) before the node goes."""
         self.writer.close()
-        self.get_logger().info(f"closed {self.bag_path}: {sum(self.writer.counts.values())} messages")
+        final_log(self, f"closed {self.bag_path}: {sum(self.writer.counts.values())} messages")
         super().destroy_node()
 
 

@@ -42,6 +42,8 @@ from excavator_ros.model.trajectories import TipPath, check_samples
 BASE_FRAME = "base_link"
 #: |q| may differ from 1 by this much (float32 round trips of a foreign publisher), beyond: rejected.
 QUATERNION_NORM_TOLERANCE = 1e-6
+#: Longest wait (s) of one executor turn: how late SIGINT is noticed (see :func:`spin`).
+SPIN_WAKE_S = 0.1
 
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -288,6 +290,14 @@ def path_to_tip_path(topic: str, msg) -> TipPath:
     return TipPath(t, xz, phi, name=topic)
 
 
+def final_log(node: Node, text: str) -> None:
+    """Log from ``destroy_node`` once the context may be shut down (rosout is gone then: stderr only)."""
+    if node.context.ok():
+        node.get_logger().info(text)
+    else:
+        print(f"[INFO] [{node.get_name()}]: {text}", file=sys.stderr, flush=True)
+
+
 def json_status(**fields: object) -> str:
     """A status String payload: compact JSON with sorted keys."""
     return json.dumps(fields, sort_keys=True, separators=(",", ":"))
@@ -350,9 +360,22 @@ def usage(prog: str, description: str, params: Sequence[Param]) -> str:
 
 
 def make_executor(context=None) -> EventsExecutor:
-    """The executor of every node: rclpy's EventsExecutor (timers, raw and typed subscriptions work with
-    it here; ~20x SingleThreadedExecutor throughput)."""
+    """The executor of every node: rclpy's EventsExecutor (timers on the steady clock, raw and typed
+    subscriptions work with it here; ~20x SingleThreadedExecutor throughput)."""
     return EventsExecutor(context=context)
+
+
+def spin(node: Node, executor=None) -> None:
+    """``rclpy.spin`` for the EventsExecutor: its blocking ``spin()`` waits inside C++ and never lets
+    Python deliver SIGINT (measured: the process ignores Ctrl-C), so it is spun one event at a time
+    with a bounded wait; SIGINT then raises KeyboardInterrupt within SPIN_WAKE_S."""
+    executor = executor or make_executor(node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=SPIN_WAKE_S)
+    finally:
+        executor.remove_node(node)
 
 
 def run_node(prog: str, description: str, params: Sequence[Param], factory: Callable[[], Node],
@@ -382,12 +405,16 @@ def run_node(prog: str, description: str, params: Sequence[Param], factory: Call
     code = 0
     try:
         node = factory()
-        rclpy.spin(node, executor=make_executor())
+        spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SetupError as exc:
         rclpy.logging.get_logger(prog).error(str(exc))
         code = 1
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT arrived while the node was being built: rcl calls on the shut-down context fail
     finally:
         if node is not None:
             node.destroy_node()
