@@ -22,13 +22,11 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-STREAM_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_ALL)
-LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from excavator_ros.nodes.common import TOPICS
+
 FINAL_STATES = ("complete", "error")
 
 
@@ -41,8 +39,9 @@ class Probe(Node):
         self.state_monotonic_s: list[float] = []
         self.statuses: list[dict] = []
         self.done = executor.create_future()
-        self.create_subscription(JointState, "joint_states", self._on_state, STREAM_QOS, raw=True)
-        self.create_subscription(String, "run_status", self._on_status, LATCHED_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_state, TOPICS["joint_states"].qos,
+                                 raw=True)
+        self.create_subscription(String, "run_status", self._on_status, TOPICS["run_status"].qos)
 
     def _on_state(self, _serialized: bytes) -> None:
         self.state_monotonic_s.append(time.monotonic())

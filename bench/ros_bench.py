@@ -32,8 +32,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import psutil
 
+from bench import probe
 from bench.harness import ratio
+from excavator_ros.cli import graph
+from excavator_ros.io import bags
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
@@ -49,11 +53,11 @@ class RosSettings:
 
 
 FULL = RosSettings(repeats=3, dig_duration_s=7.5, rates_hz=(100.0, 1000.0), memory_sim_s=3600.0,
-                   memory_rate_hz=100.0, deadline_s=900.0)
-QUICK = RosSettings(repeats=1, dig_duration_s=2.0, rates_hz=(100.0, 1000.0), memory_sim_s=60.0,
-                    memory_rate_hz=100.0, deadline_s=120.0)
-SMOKE = RosSettings(repeats=1, dig_duration_s=1.0, rates_hz=(100.0, 1000.0), memory_sim_s=10.0,
-                    memory_rate_hz=100.0, deadline_s=120.0)
+                   memory_rate_hz=100.0, deadline_s=1800.0)
+QUICK = RosSettings(repeats=1, dig_duration_s=1.0, rates_hz=(100.0, 1000.0), memory_sim_s=20.0,
+                    memory_rate_hz=100.0, deadline_s=600.0)
+SMOKE = RosSettings(repeats=1, dig_duration_s=0.5, rates_hz=(100.0, 1000.0), memory_sim_s=5.0,
+                    memory_rate_hz=100.0, deadline_s=600.0)
 
 
 def jitter_ms(receipt_monotonic_s: list[float], rate_hz: float) -> tuple[float, float]:
@@ -103,3 +107,183 @@ def run_peer(samples: int, rate_hz: float, paced: bool, env: dict[str, str], wor
     return {"msgs_per_s": received / wall_s, "rtf": (samples - 1) / rate_hz / wall_s,
             "lost": pub["published"] - received, "first_message_latency_s": sub["first_wall_s"] - launched,
             "jitter_p50_ms": p50, "jitter_p99_ms": p99}
+
+
+@dataclass
+class GraphRun:
+    """What one run of the node graph measured (wall-clock times are ``time.time()``)."""
+
+    rate_hz: float
+    sim_s: float
+    launched_wall_s: float
+    first_state_wall_s: float
+    complete_wall_s: float
+    state_monotonic_s: list[float]
+    published: dict[str, int]
+    in_bag: dict[str, int]
+    rss: list[tuple[float, int]]          # (wall s, bytes) of the simulator while it streamed
+
+    @property
+    def stream_wall_s(self) -> float:
+        return self.complete_wall_s - self.first_state_wall_s
+
+    @property
+    def lost(self) -> int:
+        return sum(self.published.values()) - sum(self.in_bag.values())
+
+
+def _final_status(statuses: list[dict]) -> dict:
+    """The probe's run_status record of the end of the run (complete or error)."""
+    for record in statuses:
+        if record["status"].get("state") in probe.FINAL_STATES:
+            return record
+    raise RuntimeError("the probe saw no run_status complete/error")
+
+
+def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s: float, deadline_s: float,
+              path_rate_hz: float = 0.0, sample_rss: bool = False) -> GraphRun:
+    """One dig through the node graph (recorder, simulator, trajectory_generator, ik_solver) plus
+    bench/probe.py, on a leased ROS domain; the figures of the run (module doc)."""
+    bag, probe_json, ready = workdir / "bag", workdir / "probe.json", workdir / "probe.ready"
+    streams = graph.stream_topics_resolved("/")
+    rss: list[tuple[float, int]] = []
+    with graph.ProcessGraph(workdir / "logs") as nodes, graph.Probe(nodes.domain_id) as status:
+        status.subscribe("run_status")
+        status.subscribe("recorder_status")
+        timing = bench_process("probe", ["--out", str(probe_json), "--ready", str(ready),
+                                         "--deadline-s", repr(deadline_s)], nodes.env, workdir / "probe.log")
+        try:
+            nodes.wait_until(lambda: ready.exists() or timing.poll() is not None, deadline_s, "the bench probe")
+            launched = time.time()
+            nodes.start("bag_recorder", {"bag_path": str(bag), "use_sim_time": True})
+            nodes.wait_until(lambda: status.status("recorder_status"), deadline_s, "recorder_status")
+            simulator = nodes.start("simulator", {"real_time_factor": float(real_time_factor),
+                                                  "state_rate_hz": float(rate_hz), "wait_for_subscribers": 1})
+            nodes.wait_until(lambda: all(status.status("recorder_status")["matched"].get(t, 0) >= 1 for t in streams)
+                             and status.node.count_subscribers("joint_states") >= 2, deadline_s,
+                             "the recorder and the bench probe to subscribe")
+            nodes.start("trajectory_generator", {"duration": float(duration_s),
+                                                 "sample_rate_hz": float(path_rate_hz), "use_sim_time": True})
+            nodes.start("ik_solver", {"use_sim_time": True})
+            memory = psutil.Process(simulator.popen.pid)
+
+            def finished() -> dict | None:
+                if sample_rss:
+                    rss.append((time.time(), memory.memory_info().rss))
+                return graph._finished(status.status("run_status"))
+
+            final = nodes.wait_until(finished, deadline_s, "run_status complete")
+            if final["state"] == "error":
+                raise RuntimeError(f"simulator: {final.get('error', 'run failed')}")
+            nodes.wait_until(lambda: graph._recorded_all(status.status("recorder_status"), final, "/"), deadline_s,
+                             "the recorder to write every published message")
+            wait_all([timing], deadline_s)
+        finally:
+            if timing.poll() is None:
+                timing.terminate()
+                timing.wait()
+        nodes.stop()
+    seen = json.loads(probe_json.read_text())
+    counts = bags.bag_info(bag).counts
+    return GraphRun(rate_hz=rate_hz, sim_s=(final["samples"] - 1) / rate_hz, launched_wall_s=launched,
+                    first_state_wall_s=seen["first_state_wall_s"],
+                    complete_wall_s=_final_status(seen["statuses"])["wall_s"],
+                    state_monotonic_s=seen["state_monotonic_s"], published=final["published"],
+                    in_bag={t: counts.get(t, 0) for t in streams}, rss=rss)
+
+
+def rate_tag(rate_hz: float) -> str:
+    """100.0 -> '100hz', 1000.0 -> '1khz' (the suffix of the JSON keys)."""
+    return f"{rate_hz / 1000:g}khz" if rate_hz >= 1000 else f"{rate_hz:g}hz"
+
+
+def median(values: list[float]) -> float:
+    return float(np.median(values)) if values else float("nan")
+
+
+def throughput(settings: RosSettings) -> dict[str, object]:
+    """RTF, messages/s into the bag, lost messages and first-state latency at real_time_factor 0, beside
+    the bare rclpy peer carrying the same messages (module doc)."""
+    figures: dict[str, object] = {}
+    latencies, peer_latencies, lost, peer_lost = [], [], 0, 0
+    for rate_hz in settings.rates_hz:
+        tag = rate_tag(rate_hz)
+        runs, peers = [], []
+        for _ in range(settings.repeats):
+            with tempfile.TemporaryDirectory(prefix="bench_graph_") as workdir:
+                runs.append(run_graph(Path(workdir), rate_hz, 0.0, settings.dig_duration_s, settings.deadline_s))
+            with tempfile.TemporaryDirectory(prefix="bench_peer_") as workdir, \
+                    graph.ProcessGraph(Path(workdir) / "logs") as domain:
+                peers.append(run_peer(round(runs[-1].sim_s * rate_hz) + 1, rate_hz, False, domain.env,
+                                      Path(workdir), settings.deadline_s))
+        latencies += [run.first_state_wall_s - run.launched_wall_s for run in runs]
+        peer_latencies += [peer["first_message_latency_s"] for peer in peers]
+        lost += sum(run.lost for run in runs)
+        peer_lost += sum(peer["lost"] for peer in peers)
+        figures[f"ros_rtf_{tag}"] = median([run.sim_s / run.stream_wall_s for run in runs])
+        figures[f"bare_rclpy_rtf_{tag}"] = median([peer["rtf"] for peer in peers])
+        figures[f"ros_rtf_over_bare_rclpy_{tag}"] = ratio(figures[f"ros_rtf_{tag}"], figures[f"bare_rclpy_rtf_{tag}"])
+        figures[f"pipeline_msgs_per_s_{tag}"] = median([sum(run.in_bag.values()) / run.stream_wall_s
+                                                        for run in runs])
+        figures[f"bare_rclpy_msgs_per_s_{tag}"] = median([peer["msgs_per_s"] for peer in peers])
+        figures[f"bag_messages_lost_{tag}"] = sum(run.lost for run in runs)
+    top = rate_tag(max(settings.rates_hz))
+    figures["pipeline_msgs_per_s"] = figures[f"pipeline_msgs_per_s_{top}"]
+    figures["bare_rclpy_msgs_per_s"] = figures[f"bare_rclpy_msgs_per_s_{top}"]
+    figures["pipeline_over_bare_rclpy"] = ratio(figures["pipeline_msgs_per_s"], figures["bare_rclpy_msgs_per_s"])
+    figures["bag_messages_lost"] = lost
+    figures["bare_rclpy_messages_lost"] = peer_lost
+    figures["first_state_latency_s"] = median(latencies)
+    figures["bare_rclpy_first_message_latency_s"] = median(peer_latencies)
+    figures["first_state_latency_over_bare_rclpy"] = ratio(figures["first_state_latency_s"],
+                                                           figures["bare_rclpy_first_message_latency_s"])
+    return figures
+
+
+def realtime(settings: RosSettings) -> dict[str, object]:
+    """joint_states period jitter at real_time_factor 1.0 beside a paced bare rclpy publisher."""
+    figures: dict[str, object] = {}
+    for rate_hz in settings.rates_hz:
+        tag = rate_tag(rate_hz)
+        ours, peers = [], []
+        for _ in range(settings.repeats):
+            with tempfile.TemporaryDirectory(prefix="bench_graph_") as workdir:
+                run = run_graph(Path(workdir), rate_hz, 1.0, settings.dig_duration_s, settings.deadline_s)
+            ours.append(jitter_ms(run.state_monotonic_s, rate_hz))
+            with tempfile.TemporaryDirectory(prefix="bench_peer_") as workdir, \
+                    graph.ProcessGraph(Path(workdir) / "logs") as domain:
+                peer = run_peer(round(run.sim_s * rate_hz) + 1, rate_hz, True, domain.env, Path(workdir),
+                                settings.deadline_s)
+            peers.append((peer["jitter_p50_ms"], peer["jitter_p99_ms"]))
+        for index, quantile in enumerate(("p50", "p99")):
+            figures[f"jitter_{quantile}_ms_{tag}"] = median([j[index] for j in ours])
+            figures[f"bare_rclpy_jitter_{quantile}_ms_{tag}"] = median([j[index] for j in peers])
+            figures[f"jitter_{quantile}_over_bare_rclpy_{tag}"] = ratio(
+                figures[f"jitter_{quantile}_ms_{tag}"], figures[f"bare_rclpy_jitter_{quantile}_ms_{tag}"])
+    return figures
+
+
+def rss_growth_mb_per_sim_hour(run: GraphRun, warmup_fraction: float = 0.1) -> float:
+    """Least-squares slope of the simulator's RSS against sim time while it streamed, after the first
+    ``warmup_fraction`` of the run, in MB (1e6 bytes) per sim-hour. Sim time of a wall-clock instant:
+    linear between the first state (0) and run_status complete (run.sim_s)."""
+    wall, rss = np.array(run.rss, dtype=float).T
+    sim = (wall - run.first_state_wall_s) / run.stream_wall_s * run.sim_s
+    keep = (sim >= warmup_fraction * run.sim_s) & (sim <= run.sim_s)
+    if keep.sum() < 2:
+        raise RuntimeError(f"only {keep.sum()} RSS samples while the simulator streamed")
+    return float(np.polyfit(sim[keep], rss[keep], 1)[0] * 3600.0 / 1e6)
+
+
+MEMORY_PATH_RATE_HZ = 10.0   # path samples/s of the long memory dig (the simulator resamples to its state rate)
+
+
+def memory(settings: RosSettings) -> dict[str, object]:
+    """Simulator RSS growth over ``settings.memory_sim_s`` of sim time streamed as fast as possible."""
+    with tempfile.TemporaryDirectory(prefix="bench_memory_") as workdir:
+        run = run_graph(Path(workdir), settings.memory_rate_hz, 0.0, settings.memory_sim_s, settings.deadline_s,
+                        path_rate_hz=MEMORY_PATH_RATE_HZ, sample_rss=True)
+    rss_mb = [sample[1] / 1e6 for sample in run.rss]
+    return {"rss_growth_mb_per_sim_hour": rss_growth_mb_per_sim_hour(run), "rss_sim_s": run.sim_s,
+            "rss_extrapolated": run.sim_s < 3600.0, "rss_start_mb": rss_mb[0], "rss_end_mb": rss_mb[-1],
+            "rss_max_mb": max(rss_mb), "rss_samples": len(rss_mb), "rss_stream_wall_s": run.stream_wall_s}

@@ -14,7 +14,8 @@ Sections (bench/README.md and docs/benchmarks.md describe the method):
     memory    simulator RSS growth per sim-hour.
 Each figure is the median over the mode's repeats. The JSON has flat keys (the figures and ratios),
 ``machine`` (where it ran), ``mode`` and ``settings``. A markdown table is printed at the end.
-Bad arguments: one line ``run.py: error: ...`` and exit status 2.
+Bad arguments: one line ``run.py: error: ...`` and exit status 2; a benchmark that fails (a node died, a
+deadline passed): one line and exit status 1, no JSON written.
 """
 from __future__ import annotations
 
@@ -30,18 +31,13 @@ from pathlib import Path
 if __package__ in (None, ""):        # `python bench/run.py`: make `bench` and the repo importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench import offline, ros_bench                      # noqa: E402
 from bench.harness import machine_info                    # noqa: E402
-from excavator_ros.model.arm import Arm                    # noqa: E402
-from excavator_ros.model.config import load_config        # noqa: E402
 
 BENCH_DIR = Path(__file__).resolve().parent
 FULL_RESULTS = BENCH_DIR / "results.json"
 DEFAULT_OUT = {"full": FULL_RESULTS, "quick": BENCH_DIR / "results_quick.json",
                "smoke": BENCH_DIR / "results_smoke.json"}
 SECTIONS = ("offline", "ros", "realtime", "memory")
-OFFLINE_SETTINGS = {"full": offline.FULL, "quick": offline.QUICK, "smoke": offline.SMOKE}
-ROS_SETTINGS = {"full": ros_bench.FULL, "quick": ros_bench.QUICK, "smoke": ros_bench.SMOKE}
 
 
 class UsageError(Exception):
@@ -76,12 +72,22 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
-def run_sections(mode: str, sections: tuple[str, ...]) -> dict[str, object]:
-    """The figures of the chosen sections (flat dict), with the cross-section ratios."""
+def mode_settings(mode: str) -> dict[str, object]:
+    """The offline and ROS settings of a mode (imported here, after the command line was checked)."""
+    from bench import offline, ros_bench
+    return {"offline": getattr(offline, mode.upper()), "ros": getattr(ros_bench, mode.upper())}
+
+
+def run_sections(settings: dict[str, object], sections: tuple[str, ...]) -> dict[str, object]:
+    """The figures of the chosen sections (flat dict)."""
+    from bench import offline, ros_bench
+    from excavator_ros.model.arm import Arm
+    from excavator_ros.model.config import load_config
+
     figures: dict[str, object] = {}
-    ros_settings = ROS_SETTINGS[mode]
+    ros_settings = settings["ros"]
     if "offline" in sections:
-        figures.update(offline.run(Arm.from_config(load_config()), OFFLINE_SETTINGS[mode]))
+        figures.update(offline.run(Arm.from_config(load_config()), settings["offline"]))
     if "ros" in sections:
         figures.update(ros_bench.throughput(ros_settings))
     if "realtime" in sections:
@@ -167,11 +173,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"run.py: error: {exc}", file=sys.stderr)
         return 2
     started = time.time()
+    settings = mode_settings(args.mode)
     results: dict[str, object] = {"mode": args.mode, "sections": list(args.sections),
                                   "machine": machine_info(),
-                                  "settings": {"offline": asdict(OFFLINE_SETTINGS[args.mode]),
-                                               "ros": asdict(ROS_SETTINGS[args.mode])}}
-    results.update(run_sections(args.mode, args.sections))
+                                  "settings": {name: asdict(value) for name, value in settings.items()}}
+    try:
+        results.update(run_sections(settings, args.sections))
+    except (RuntimeError, ValueError, OSError) as exc:     # GraphError is a RuntimeError
+        print(f"run.py: error: benchmark failed: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
     results["wall_s"] = time.time() - started
     write_json(args.out, results)
     print(markdown_table(results))

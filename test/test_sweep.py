@@ -4,6 +4,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -118,7 +122,7 @@ def test_point_id_depends_on_the_values_not_their_order() -> None:
 def _run(spec_raw: dict, out: Path, workers: int = 2) -> sweep_cli.SweepOutcome:
     spec = parse_spec(spec_raw, KEYS)
     config = default_config_path()
-    sweep_cli.prepare_out_dir(out, sweep_cli._record(spec, config))
+    sweep_cli.prepare_out_dir(out, sweep_cli.sweep_record(spec, config))
     return sweep_cli.run_sweep(spec, out, config, workers=workers)
 
 
@@ -165,6 +169,35 @@ def test_resumed_sweep_skips_finished_points(tmp_path: Path) -> None:
     assert (third.run, third.evaluated, third.skipped) == (3, 0, 6)
 
 
+def test_interrupted_sweep_keeps_finished_points_and_a_rerun_completes_it(tmp_path: Path) -> None:
+    """Ctrl-C (SIGINT) of a real ``excavator sweep`` process: exit 130, finished rows kept; the rerun
+    evaluates only the rest."""
+    raw = {"mode": "grid", "parameters": {"duration": [DURATION * (1.0 + 0.1 * i) for i in range(8)],
+                                          "profile": ["deep", "medium", "shallow"]}}   # full-rate paths
+    spec_path = _write(tmp_path / "spec.yaml", raw)
+    out = tmp_path / "sweep"
+    command = [sys.executable, "-m", "excavator_ros.cli.main", "sweep", str(spec_path), "--out", str(out)]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline and process.poll() is None and len(list(out.glob("points/*.json"))) < 2:
+        time.sleep(0.1)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=120.0)
+    kept = {path.stem for path in out.glob("points/*.json")}
+    assert process.returncode == 130, stderr[-2000:]
+    assert 2 <= len(kept) < 24
+    assert not list(out.glob("points/.*.partial"))
+    end = [entry for entry in sweep_cli.read_log(out) if entry["event"] == "end"]
+    assert end == [{**end[0], "complete": False, "evaluated": len(kept)}]
+
+    rerun = subprocess.run(command, capture_output=True, text=True, timeout=300.0)
+    assert rerun.returncode == 0, rerun.stderr[-2000:]
+    rows = sweep_cli.read_results(out / "results.parquet")
+    assert len(rows) == 24 and not any(row[ERROR_COLUMN] for row in rows)
+    assert {row[ID_COLUMN] for row in rows if row[sweep_cli.RUN_COLUMN] == 1} == kept
+    assert sweep_cli.read_log(out)[-1]["evaluated"] == 24 - len(kept)
+
+
 # ----------------------------------------------------------------------------------------------- CLI
 def _cli(argv: list[str]) -> int:
     parser = argparse.ArgumentParser()
@@ -199,7 +232,7 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path: Path, spec: obje
 def test_cli_refuses_a_folder_of_another_sweep(tmp_path: Path) -> None:
     out = tmp_path / "out"
     spec = parse_spec(_grid({"duration": [DURATION]}), KEYS)
-    sweep_cli.prepare_out_dir(out, sweep_cli._record(spec, default_config_path()))
+    sweep_cli.prepare_out_dir(out, sweep_cli.sweep_record(spec, default_config_path()))
     record = (out / sweep_cli.RECORD_FILE).read_text()
     other = _write(tmp_path / "other.yaml", _grid({"duration": [1.2 * DURATION]}))
     with pytest.raises(CliError) as error:

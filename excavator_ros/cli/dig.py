@@ -25,31 +25,35 @@ error line, exit code 1.
 from __future__ import annotations
 
 import argparse
-import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from excavator_ros.cli import report
-from excavator_ros.cli.errors import (  # noqa: F401  (add_config_argument ... are used by sweep/optimize too)
+from excavator_ros.cli import graph, report
+from excavator_ros.cli.errors import (  # noqa: F401  (load_cli_config is imported from here by cli/sweep.py)
+    RUN_FAILED_EXIT,
     CliError,
     add_config_argument,
     existing_file,
     load_cli_arm,
     load_cli_config,
     make_new_dir,
+    one_line,
     positive_number,
     reading_input,
     require_new_dir,
 )
-from excavator_ros.model import pipeline
+from excavator_ros.model import pipeline, trajectories
 from excavator_ros.model.analysis import RunSeries
 from excavator_ros.model.arm import Arm
-from excavator_ros.model.config import default_config_path
+from excavator_ros.model.config import CYLINDER_NAMES, default_config_path
 
-CONDITIONS = ("mixed", "force")
-PROFILES = ("deep", "medium", "shallow")
+BAG_DIR = "bag"
+REPORT_DIR = "report"
+LOG_DIR = "logs"
+#: Deadline of a run: this much for the graph to start, plus this much per second of digging time.
+STARTUP_ALLOWANCE_S = 60.0
+TIMEOUT_PER_DIG_SECOND = 10.0
 
 
 # --------------------------------------------------------------------------------------------------
@@ -127,14 +131,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                             description=__doc__.split("\n\n")[0] + "\n\n" + __doc__.split("\n\n", 2)[2],
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     what = parser.add_mutually_exclusive_group()
-    what.add_argument("--profile", choices=PROFILES, default=None,
+    what.add_argument("--profile", choices=trajectories.PROFILES, default=None,
                       help="paper path of section 3.1 (default: config digging.standard_profile)")
     what.add_argument("--path", metavar="FILE", default=None, type=Path,
                       help="tip path file instead: CSV with header t,x,z,pitch or YAML (docs/cli.md)")
     parser.add_argument("--duration", type=positive_number("s"), default=None, metavar="S",
                         help="digging time (default: config digging.standard_duration_s; with --path it must "
                              "match the file)")
-    parser.add_argument("--condition", choices=CONDITIONS, default="mixed",
+    parser.add_argument("--condition", choices=pipeline.CONDITIONS, default="mixed",
                         help="mixed: cylinder lengths prescribed, forces solved (default); force: the mixed "
                              "forces drive the simulator open loop (reports drift_m)")
     parser.add_argument("--out", required=True, metavar="DIR", help="run folder to create (must not exist)")
@@ -155,12 +159,53 @@ def run(args: argparse.Namespace) -> int:
     line = (f"report: {outcome.report} ({summary['samples']} samples, peak power "
             f"{summary['peak_power_W']['total'] / 1e3:.1f} kW, energy {summary['energy_J']['total'] / 1e3:.1f} kJ")
     if summary.get("drift_m") is not None:
-        line += f", drift {summary['drift_m']:.4f} m"
+        line += f", drift {summary['drift_m']:.3g} m"
     print(line + ")")
     return 0
 
 
+def force_command_message(model: pipeline.DigResult):
+    """The ``force_command`` of a force run: trajectory_msgs/JointTrajectory over the cylinder names, one
+    point per sample of the mixed ``model`` run, effort = cylinder force (N, positive pushing); the first
+    point also carries the initial cylinder lengths (m) and rates (m/s) (docs/topics.md)."""
+    from excavator_ros.nodes.common import joint_trajectory_message, time_msg   # rclpy: only when digging
+
+    msg = joint_trajectory_message(CYLINDER_NAMES, model.t, time_msg(0.0), effort=model.cylinder_force)
+    msg.points[0].positions = model.c[0].tolist()
+    msg.points[0].velocities = model.cd[0].tolist()
+    return msg
+
+
+def default_timeout_s(duration_s: float) -> float:
+    """How long a run may take at real_time_factor 0 before it is given up: generous on a loaded machine."""
+    return STARTUP_ALLOWANCE_S + TIMEOUT_PER_DIG_SECOND * duration_s
+
+
 def dig_through_graph(arm: Arm, request: DigRequest, model: pipeline.DigResult, out: Path,
                       options: GraphOptions) -> DigOutcome:
-    """PLACEHOLDER until cli/graph.py lands."""
-    raise CliError("graph", "excavator_ros.cli.graph", "not available yet", exit_code=1)
+    """Create ``out``, dig through the node graph into ``out/bag`` (cli/graph.run_dig: simulator at
+    real_time_factor 0, its own ROS domain), then write ``out/report`` from that bag.
+
+    ``model`` is the pure-model mixed run of the same path (:func:`check_dig`); for a force run its
+    cylinder forces are the open-loop command. A node that dies or a deadline that passes: CliError,
+    exit code 1 (the graph is stopped and the bag closed first, by graph.run_dig).
+    """
+    make_new_dir("--out", out)
+    bag, report_dir, logs = out / BAG_DIR, out / REPORT_DIR, out / LOG_DIR
+    metadata = {"profile": model.profile, "duration_s": model.duration_s, "condition": request.condition}
+    print(f"dig: {model.profile}, {model.duration_s:g} s, {request.condition} condition: "
+          f"starting the node graph (logs in {logs})", flush=True)
+    try:
+        graph.run_dig(
+            bag, logs, condition=request.condition, profile=request.profile or "",
+            duration_s=request.duration_s or 0.0,
+            path_file=None if request.path_file is None else request.path_file.absolute(),
+            config_file=options.config_path, state_rate_hz=options.state_rate_hz, real_time_factor=0.0,
+            force_command=force_command_message(model) if request.condition == "force" else None,
+            metadata=metadata, timeout_s=options.timeout_s or default_timeout_s(model.duration_s))
+    except graph.GraphError as exc:
+        raise CliError("dig", out, one_line(exc), exit_code=RUN_FAILED_EXIT) from exc
+    print(f"dig: bag {bag} recorded; writing the report", flush=True)
+    series = report.read_bag_series(bag, arm)
+    summary = report.write_report(series, arm, report_dir)
+    return DigOutcome(bag=bag, report=report_dir, series=series, summary=summary)

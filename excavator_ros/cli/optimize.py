@@ -22,7 +22,7 @@ from excavator_ros.cli.errors import CliError, make_new_dir, reading_input, requ
 from excavator_ros.model.optimize import OBJECTIVES, Evaluation, OptimisationResult
 
 PATH_FILE = "optimal_path.csv"
-DEFAULT_MAX_EVALUATIONS = 120
+DEFAULT_MAX_EVALUATIONS = 200
 
 
 def _metrics(evaluation: Evaluation) -> dict[str, Any]:

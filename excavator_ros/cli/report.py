@@ -56,6 +56,8 @@ FIGURES = {
 }
 ANIMATION_FRAMES = 40
 ANIMATION_FPS = 8
+#: The longest arrow of each load in the animation, as a fraction of stick + bucket length.
+ARROW_FRACTION = 0.3
 DPI = 120
 CYLINDER_COLOURS = {"boom_cylinder": "tab:blue", "stick_cylinder": "tab:orange", "bucket_cylinder": "tab:green"}
 PILE_COLOUR = "#c8a97e"
@@ -235,7 +237,9 @@ def _base_outline(arm: Arm) -> np.ndarray:
 def animate_dig(arm: Arm, series: RunSeries, path: Path, frames: int = ANIMATION_FRAMES) -> Path:
     """An animated GIF of the arm digging: boom, stick and bucket (outlines through their pins and cylinder
     mounts, kinematics.point_position), the three cylinders (cylinders.mount_points), the tip trace, and the
-    bucket_load and digging_force arrows at the tip (lengths to scale, largest = 30 % of stick + bucket)."""
+    bucket_load and digging_force arrows at the tip. Each arrow has its own scale (the load of eq. (4) can
+    be hundreds of times smaller than the material's weight): its longest is 30 % of stick + bucket, and
+    the legend gives the force it stands for."""
     from excavator_ros.model import cylinders
 
     index = _frame_indices(series.t.shape[0], frames)
@@ -246,8 +250,9 @@ def animate_dig(arm: Arm, series: RunSeries, path: Path, frames: int = ANIMATION
               for body, local in _body_outlines(arm).items()}
     loads = {"bucket_load": (series.bucket_load_xz[index], "tab:red"),
              "digging_force": (series.digging_force_xz[index], "tab:purple")}
-    largest = max(float(np.linalg.norm(f, axis=1).max()) for f, _ in loads.values()) or 1.0
-    arrow_scale = 0.3 * float(np.sum(arm.lengths[1:])) / largest
+    longest = {name: float(np.linalg.norm(f, axis=1).max()) for name, (f, _) in loads.items()}
+    arrow_scale = {name: ARROW_FRACTION * float(np.sum(arm.lengths[1:])) / (peak or 1.0)
+                   for name, peak in longest.items()}
 
     base = _base_outline(arm)
     everything = np.concatenate([base, tip, series.tip_xz, *(b.reshape(-1, 2) for b in bodies.values())])
@@ -272,8 +277,8 @@ def animate_dig(arm: Arm, series: RunSeries, path: Path, frames: int = ANIMATION
                                     solid_capstyle="round", label=name)[0] for name in mounts}
     arrows = {name: ax.quiver([0.0], [0.0], [0.0], [0.0], color=colour, angles="xy", scale_units="xy",
                               scale=1.0, width=0.006, zorder=5,
-                              label=f"{name} (max {np.linalg.norm(f, axis=1).max() / 1e3:.1f} kN)")
-              for name, (f, colour) in loads.items()}
+                              label=f"{name} (longest = {longest[name] / 1e3:.3g} kN)")
+              for name, (_, colour) in loads.items()}
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, borderaxespad=0.0)
     title = ax.set_title(" ")
 
@@ -286,7 +291,7 @@ def animate_dig(arm: Arm, series: RunSeries, path: Path, frames: int = ANIMATION
         trace.set_data(series.tip_xz[: index[k] + 1, 0], series.tip_xz[: index[k] + 1, 1])
         for name, (force, _) in loads.items():
             arrows[name].set_offsets(tip[k])
-            arrows[name].set_UVC(force[k, 0] * arrow_scale, force[k, 1] * arrow_scale)
+            arrows[name].set_UVC(force[k, 0] * arrow_scale[name], force[k, 1] * arrow_scale[name])
         title.set_text(f"{series.profile} dig ({series.condition}), t = {series.t[index[k]]:.2f} s")
         return [trace, title, links, *shapes.values(), *cylinder_lines.values(), *arrows.values()]
 
@@ -479,17 +484,17 @@ def series_from_bag(bag_dir: Path, arm: Arm) -> RunSeries:
 # excavator report
 # --------------------------------------------------------------------------------------------------
 
-def report_bag(bag_dir: Path, out_dir: Path, arm: Arm) -> dict[str, Any]:
-    """Read ``bag_dir`` and write its report into the new folder ``out_dir``; return the summary."""
+def read_bag_series(bag_dir: Path, arm: Arm) -> RunSeries:
+    """:func:`series_from_bag`, its errors as one line naming the bag (bag-repair suggested when the
+    folder holds a bag file that does not read)."""
     try:
-        series = series_from_bag(bag_dir, arm)
+        return series_from_bag(bag_dir, arm)
     except ValueError as exc:             # BagError, a missing topic, samples that do not fit a RunSeries
         problem = without_subject(one_line(exc), bag_dir)
         has_storage = any(bag_dir.glob("*.mcap")) or any(bag_dir.glob("*.db3"))
         if isinstance(exc, bags.BagError) and has_storage and "bag-repair" not in problem:
             problem += f" (if its recording was cut short, try `excavator bag-repair {bag_dir}`)"
         raise CliError("BAG", bag_dir, problem) from exc
-    return write_report(series, arm, out_dir)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -508,6 +513,6 @@ def run(args: argparse.Namespace) -> int:
     out = require_new_dir("--out", args.out)
     bag = existing_dir("BAG", args.bag)
     arm = load_cli_arm(args.config)
-    summary = report_bag(bag, out, arm)
+    summary = write_report(read_bag_series(bag, arm), arm, out)
     print(f"report: {out} ({summary['samples']} samples, peak power {summary['peak_power_W']['total'] / 1e3:.1f} kW)")
     return 0

@@ -8,7 +8,8 @@ and read the same ``--config`` path).
 
 The folder DIR::
 
-    sweep.json            the normalised spec and the config it ran on (a rerun must match it)
+    sweep.json            the normalised spec and the config it ran on (a rerun must match both: the spec
+                          and the SHA-256 of the config file)
     points/<id>.json      one row per finished point, written as the point finishes (never rewritten)
     runs.jsonl            one line when a run starts and one when it ends (points, evaluated, failed)
     results.parquet       every row of the spec, merged at the end (results.csv without pyarrow)
@@ -30,7 +31,7 @@ import re
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -86,7 +87,8 @@ def _config_digest(config_path: Path) -> str:
     return hashlib.sha256(config_path.read_bytes()).hexdigest()
 
 
-def _record(spec: SweepSpec, config_path: Path) -> dict[str, Any]:
+def sweep_record(spec: SweepSpec, config_path: Path) -> dict[str, Any]:
+    """What sweep.json records: the normalised spec, the config path and the SHA-256 of its content."""
     return {"spec": spec.to_dict(), "config": str(config_path.resolve()), "config_sha256": _config_digest(config_path)}
 
 
@@ -105,7 +107,7 @@ def prepare_out_dir(out: str | os.PathLike[str], record: Mapping[str, Any]) -> P
         raise CliError("--out", out, f"exists but is not a sweep folder (no {RECORD_FILE}); choose a new folder")
     with reading_input("--out", record_path):
         earlier = json.loads(record_path.read_text())
-    if earlier != json.loads(json.dumps(record)):
+    if any(earlier.get(key) != json.loads(json.dumps(record[key])) for key in ("spec", "config_sha256")):
         raise CliError("--out", out, f"holds a sweep of another spec or config (see {record_path}); "
                                      "choose a new folder")
     return out
@@ -118,7 +120,12 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def _done_rows(points_dir: Path) -> dict[str, dict[str, Any]]:
-    return {path.stem: json.loads(path.read_text()) for path in points_dir.glob("*.json")}
+    """The rows of points/ by point id; an unreadable file is named (delete it to recompute the point)."""
+    rows = {}
+    for path in points_dir.glob("*.json"):
+        with reading_input("--out", path):
+            rows[path.stem] = json.loads(path.read_text())
+    return rows
 
 
 def _append_log(out: Path, entry: Mapping[str, Any]) -> None:
@@ -153,26 +160,33 @@ def dask_client(scheduler: str | None, workers: int) -> Iterator[Any]:
         yield client
 
 
+@dataclass
+class _Tally:
+    """Counts of the points a run has evaluated so far (kept when the run is interrupted)."""
+
+    evaluated: int = 0
+    failed: int = 0
+    lost: list[str] = field(default_factory=list)
+
+
 def _evaluate_on_cluster(client: Any, points: Sequence[Mapping[str, Any]], config: str, run: int,
-                         points_dir: Path) -> tuple[int, int, list[str]]:
-    """Evaluate ``points`` on the cluster, writing each row as it finishes; (evaluated, failed, lost)."""
+                         points_dir: Path, tally: _Tally) -> None:
+    """Evaluate ``points`` on the cluster, writing each row to points/ as soon as it finishes."""
     from dask.distributed import as_completed
     from tqdm import tqdm
 
     futures = client.map(evaluate_point, list(points), config_path=config)
-    evaluated, failed, lost = 0, 0, []
     with tqdm(total=len(futures), desc="sweep", unit="point") as bar:
         for future in as_completed(futures):
             if future.status == "finished":
                 row = {**future.result(), RUN_COLUMN: run}
                 _write_atomic(points_dir / f"{row[ID_COLUMN]}.json", json.dumps(row) + "\n")
-                evaluated += 1
-                failed += bool(row[ERROR_COLUMN])
+                tally.evaluated += 1
+                tally.failed += bool(row[ERROR_COLUMN])
             else:
-                lost.append(one_line(future.exception()))
+                tally.lost.append(one_line(future.exception()))
             future.release()
             bar.update()
-    return evaluated, failed, lost
 
 
 # ------------------------------------------------------------------------------------------ the output
@@ -287,18 +301,22 @@ def run_sweep(spec: SweepSpec, out: Path, config_path: Path, scheduler: str | No
     run = 1 + sum(entry["event"] == "start" for entry in read_log(out))
     _append_log(out, {"event": "start", "run": run, "time": time.time(), "points": len(points),
                       "skipped": len(points) - len(todo)})
-    evaluated, failed, lost = 0, 0, []
-    if todo:
-        with dask_client(scheduler, workers) as client:
-            evaluated, failed, lost = _evaluate_on_cluster(client, todo, str(config_path.resolve()), run, points_dir)
-    _append_log(out, {"event": "end", "run": run, "time": time.time(), "evaluated": evaluated, "failed": failed,
-                      "lost": len(lost)})
+    tally, complete = _Tally(), False
+    try:
+        if todo:
+            with dask_client(scheduler, workers) as client:
+                _evaluate_on_cluster(client, todo, str(config_path.resolve()), run, points_dir, tally)
+        complete = True
+    finally:
+        _append_log(out, {"event": "end", "run": run, "time": time.time(), "complete": complete,
+                          "evaluated": tally.evaluated, "failed": tally.failed, "lost": len(tally.lost)})
     done = _done_rows(points_dir)
     rows = [done[pid] for pid in ids if pid in done]
     parameters = list(dict.fromkeys([*spec.fixed, *spec.swept_keys()]))
     results = write_results(out, rows, parameters)
     plot_metrics(out, rows, spec.swept_keys())
-    return SweepOutcome(run, len(points), len(points) - len(todo), evaluated, failed, tuple(lost), results)
+    return SweepOutcome(run, len(points), len(points) - len(todo), tally.evaluated, tally.failed, tuple(tally.lost),
+                        results)
 
 
 def _load_spec(spec_path: Path, config_path: Path) -> SweepSpec:
@@ -319,7 +337,7 @@ def run(args: argparse.Namespace) -> int:
     load_cli_config(args.config)
     config_path = default_config_path() if args.config is None else Path(args.config)
     spec = _load_spec(existing_file("SPEC", args.spec), config_path)
-    out = prepare_out_dir(args.out, _record(spec, config_path))
+    out = prepare_out_dir(args.out, sweep_record(spec, config_path))
     outcome = run_sweep(spec, out, config_path, args.scheduler, args.workers)
     print(f"sweep run {outcome.run}: {outcome.points} points, {outcome.skipped} already done, "
           f"{outcome.evaluated} evaluated ({outcome.failed} with an error row); results in {outcome.results}")

@@ -19,80 +19,160 @@ bucket): in the triangle pivot O_i - other mount - mount on link i, the law of c
 the pivot, and the branch is the one on which dc_i/dtheta_i has the sign it has in the middle of the
 joint ranges (no dead centre is crossed inside the workspace, checked in the tests).
 
+Every formula works on a :class:`CylinderMap` over a ``kinematics.Chain``: mount points, d, c and the
+Jacobian rows are computed once per configuration and shared (the pipeline reuses one map for the
+lengths, rates, accelerations, the cylinder forces and the pin forces).
+
 Single samples (q.shape == (3,)) or batches (..., 3); no Python loops over samples.
 """
 from __future__ import annotations
 
-from typing import Callable, Dict, Optional, Tuple, Union
+import math
+import weakref
+from dataclasses import dataclass
+from typing import Callable, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 
 from .arm import Arm
-from .config import CylinderConfig
-from .kinematics import (ReachError, check_finite, check_joint_limits, joint_origins, link_angles, point_acceleration,
-                         point_jacobian, point_position, point_velocity, solve_batched, wrap_to_limits)
+from .config import BODY_NAMES
+from .kinematics import (Chain, Column, Pair, ReachError, Solver3, check_finite, check_joint_limits, column_math,
+                         difference, product, stack_columns, stack_matrix, total, wrap_joint)
+
+#: A cylinder end: (body index 0 base .. 3 bucket, (x, z) in that body's frame).
+Mount = Tuple[int, Tuple[float, float]]
 
 
-def _mounts(spec: CylinderConfig):
-    return ((spec.from_.body, np.asarray(spec.from_.xz_m)), (spec.to.body, np.asarray(spec.to.xz_m)))
+@dataclass(frozen=True)
+class _ArmCylinders:
+    """What the cylinder maps need of an arm, read once per arm: mounts (from, to) and inverse branches."""
+
+    mounts: Tuple[Tuple[Mount, Mount], ...]
+    senses: Tuple[float, float, float]
+
+
+_PER_ARM: "weakref.WeakKeyDictionary[Arm, _ArmCylinders]" = weakref.WeakKeyDictionary()
+
+
+def _mount(body: str, xz) -> Mount:
+    return BODY_NAMES.index(body), (float(xz[0]), float(xz[1]))
+
+
+def _per_arm(arm: Arm) -> _ArmCylinders:
+    cached = _PER_ARM.get(arm)
+    if cached is None:
+        mounts = tuple((_mount(s.from_.body, s.from_.xz_m), _mount(s.to.body, s.to.xz_m)) for s in arm.cylinder_specs)
+        mid = 0.5 * (arm.joint_lower + arm.joint_upper)
+        rows = CylinderMap(arm, Chain(arm, mid.tolist()), mounts).jacobian_rows()
+        cached = _PER_ARM[arm] = _ArmCylinders(mounts, tuple(float(np.sign(rows[i][i])) for i in range(3)))
+    return cached
+
+
+class CylinderMap:
+    """The three cylinders on a :class:`kinematics.Chain`, each quantity computed once: the mount points,
+    d = P_to - P_from, the lengths c = |d| (eqs. 13-15), the rows of dc/dq (eqs. 20-22) and, from the
+    chain's motion (``Chain.set_motion``), the rates and accelerations. Columns as in ``kinematics``."""
+
+    def __init__(self, arm: Arm, chain: Chain, mounts: Optional[Tuple[Tuple[Mount, Mount], ...]] = None):
+        self.chain = chain
+        self.mounts = _per_arm(arm).mounts if mounts is None else mounts
+        self.points: List[Tuple[Pair, Pair]] = []
+        self.vector: List[Pair] = []
+        self.length: List[Column] = []
+        self.inverse_length: List[Column] = []
+        self._jacobian: Optional[List[List[Column]]] = None
+        for (body_from, local_from), (body_to, local_to) in self.mounts:
+            p_from, p_to = chain.point(body_from, local_from), chain.point(body_to, local_to)
+            dx, dz = p_to[0] - p_from[0], p_to[1] - p_from[1]
+            length = chain.math.sqrt(dx * dx + dz * dz)
+            self.points.append((p_from, p_to))
+            self.vector.append((dx, dz))
+            self.length.append(length)
+            self.inverse_length.append(1.0 / length)
+
+    def jacobian_rows(self) -> List[List[Column]]:
+        """dc_i/dq_j = d . (dP_to/dq_j - dP_from/dq_j) / c (structural zeros where neither end moves)."""
+        if self._jacobian is None:
+            rows = []
+            for ((body_from, local_from), (body_to, local_to)), (p_from, p_to), (dx, dz), inv in zip(
+                    self.mounts, self.points, self.vector, self.inverse_length):
+                j_from = self.chain.point_jacobian(body_from, local_from, p_from)
+                j_to = self.chain.point_jacobian(body_to, local_to, p_to)
+                rows.append([product(total(product(dx, difference(t[0], f[0])), product(dz, difference(t[1], f[1]))),
+                                     inv) for f, t in zip(j_from, j_to)])
+            self._jacobian = rows
+        return self._jacobian
+
+    def _relative(self, of: Callable[[int, Tuple[float, float]], Pair]) -> List[Pair]:
+        """of(P_to) - of(P_from) per cylinder (velocities or accelerations of the ends)."""
+        out = []
+        for (body_from, local_from), (body_to, local_to) in self.mounts:
+            (fx, fz), (tx, tz) = of(body_from, local_from), of(body_to, local_to)
+            out.append((difference(tx, fx), difference(tz, fz)))
+        return out
+
+    def rates(self) -> List[Column]:
+        """cd = d . dd / c with dd = d(d)/dt (= J_c qd)."""
+        return [product(total(product(dx, vx), product(dz, vz)), inv)
+                for (dx, dz), (vx, vz), inv in zip(self.vector, self._relative(self.chain.point_velocity),
+                                                    self.inverse_length)]
+
+    def accelerations(self) -> List[Column]:
+        """cdd = (|dd|^2 + d . ddd) / c - (d . dd)^2 / c^3 (= J_c qdd + beta(q, qd))."""
+        out = []
+        for (dx, dz), (vx, vz), (ax, az), inv in zip(self.vector, self._relative(self.chain.point_velocity),
+                                                     self._relative(self.chain.point_acceleration),
+                                                     self.inverse_length):
+            along = product(total(product(dx, vx), product(dz, vz)), inv)            # d . dd / c
+            curvature = total(product(vx, vx), product(vz, vz), product(dx, ax), product(dz, az))
+            out.append(product(difference(curvature, product(along, along)), inv))
+        return out
+
+
+def _map(arm: Arm, q, qd=None, qdd=None, with_motion: bool = False) -> CylinderMap:
+    chain = Chain(arm, np.asarray(q, dtype=np.float64))
+    if with_motion:
+        chain.set_motion(np.asarray(qd, dtype=np.float64), None if qdd is None else np.asarray(qdd, dtype=np.float64))
+    return CylinderMap(arm, chain)
+
+
+def _shape(*arrays) -> Tuple[int, ...]:
+    return np.broadcast_shapes(*(np.shape(a)[:-1] for a in arrays if a is not None))
 
 
 def mount_points(arm: Arm, q: np.ndarray) -> Dict[str, Tuple[np.ndarray, np.ndarray]]:
     """Cylinder name -> (P_from, P_to), each (..., 2) in base_link (for drawing and for checks)."""
-    return {name: tuple(point_position(arm, q, body, xz) for body, xz in _mounts(spec))
-            for name, spec in zip(arm.cylinder_names, arm.cylinder_specs)}
-
-
-def _vectors(arm: Arm, q: np.ndarray, qd: Optional[np.ndarray] = None, qdd: Optional[np.ndarray] = None):
-    """d = P_to - P_from (..., 3, 2) and, when asked, its time derivative and second derivative."""
-    d, dd, ddd = [], [], []
-    for spec in arm.cylinder_specs:
-        (b_from, x_from), (b_to, x_to) = _mounts(spec)
-        d.append(point_position(arm, q, b_to, x_to) - point_position(arm, q, b_from, x_from))
-        if qd is not None:
-            dd.append(point_velocity(arm, q, qd, b_to, x_to) - point_velocity(arm, q, qd, b_from, x_from))
-        if qdd is not None:
-            ddd.append(point_acceleration(arm, q, qd, qdd, b_to, x_to)
-                       - point_acceleration(arm, q, qd, qdd, b_from, x_from))
-    stack = (lambda parts: np.stack(parts, axis=-2) if parts else None)
-    return stack(d), stack(dd), stack(ddd)
+    cylinders = _map(arm, q)
+    shape = cylinders.chain.shape
+    return {name: tuple(stack_columns(p, shape) for p in ends) for name, ends in zip(arm.cylinder_names,
+                                                                                  cylinders.points)}
 
 
 def lengths(arm: Arm, q: np.ndarray) -> np.ndarray:
     """Pin-to-pin cylinder lengths c (..., 3), eqs. (13)-(15) corrected."""
-    d, _, _ = _vectors(arm, q)
-    return np.linalg.norm(d, axis=-1)
+    cylinders = _map(arm, q)
+    return stack_columns(cylinders.length, cylinders.chain.shape)
 
 
 def jacobian(arm: Arm, q: np.ndarray) -> np.ndarray:
     """J_c = dc/dq (..., 3, 3), row i = cylinder i (eqs. 20-22 corrected; lower triangular here)."""
-    rows = []
-    for spec in arm.cylinder_specs:
-        (b_from, x_from), (b_to, x_to) = _mounts(spec)
-        d = point_position(arm, q, b_to, x_to) - point_position(arm, q, b_from, x_from)
-        dd_dq = point_jacobian(arm, q, b_to, x_to) - point_jacobian(arm, q, b_from, x_from)
-        rows.append(np.einsum("...k,...kj->...j", d, dd_dq) / np.linalg.norm(d, axis=-1)[..., None])
-    return np.stack(rows, axis=-2)
+    cylinders = _map(arm, q)
+    return stack_matrix(cylinders.jacobian_rows(), cylinders.chain.shape)
 
 
 def rates(arm: Arm, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """Extension rates cd = J_c(q) qd (..., 3)."""
-    d, dd, _ = _vectors(arm, q, qd)
-    return (d * dd).sum(axis=-1) / np.linalg.norm(d, axis=-1)
+    return stack_columns(_map(arm, q, qd, with_motion=True).rates(), _shape(q, qd))
 
 
 def accelerations(arm: Arm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
     """Extension accelerations cdd = J_c qdd + beta(q, qd) (..., 3), second-order term included."""
-    d, dd, ddd = _vectors(arm, q, qd, qdd)
-    c = np.linalg.norm(d, axis=-1)
-    d_dot_dd = (d * dd).sum(axis=-1)
-    return ((dd * dd).sum(axis=-1) + (d * ddd).sum(axis=-1)) / c - d_dot_dd ** 2 / c ** 3
+    return stack_columns(_map(arm, q, qd, qdd, with_motion=True).accelerations(), _shape(q, qd, qdd))
 
 
 def bias(arm: Arm, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """beta(q, qd) = cdd at qdd = 0 (the velocity-product term), (..., 3)."""
-    qd = np.asarray(qd, dtype=np.float64)
-    return accelerations(arm, q, qd, np.zeros_like(qd))
+    return stack_columns(_map(arm, q, qd, with_motion=True).accelerations(), _shape(q, qd))
 
 
 def stroke_limits(arm: Arm) -> Tuple[np.ndarray, np.ndarray]:
@@ -129,25 +209,67 @@ def stroke_check(arm: Arm, c: np.ndarray) -> None:
 
 def senses(arm: Arm) -> np.ndarray:
     """Sign of dc_i/dtheta_i in the middle of the joint ranges (selects the inverse branch), (3,)."""
-    mid = 0.5 * (arm.joint_lower + arm.joint_upper)
-    return np.sign(np.diagonal(jacobian(arm, mid)))
+    return np.array(_per_arm(arm).senses)
 
 
-def _solve_joint(arm: Arm, i: int, q: np.ndarray, c_i: np.ndarray, sense: float) -> Tuple[np.ndarray, np.ndarray]:
-    """theta_i from c_i given q[..., :i] (law of cosines at pivot O_i); also the cosine (|.| <= 1 valid)."""
-    spec = arm.cylinder_specs[i]
-    link = arm.link_names[i]
-    (b_from, x_from), (b_to, x_to) = _mounts(spec)
-    other_body, other_xz, local = (b_from, x_from, x_to) if b_to == link else (b_to, x_to, x_from)
-    pivot = joint_origins(arm, q)[..., i, :]
-    u = point_position(arm, q, other_body, other_xz) - pivot
-    d = np.linalg.norm(u, axis=-1)
-    r = float(np.hypot(*local))
-    cosine = (r ** 2 + d ** 2 - c_i ** 2) / (2.0 * d * r)
-    parent_angle = link_angles(q)[..., i - 1] if i else 0.0
-    theta = (np.arctan2(u[..., 1], u[..., 0]) + sense * np.arccos(np.clip(cosine, -1.0, 1.0))
-             - np.arctan2(local[1], local[0]) - parent_angle)
+def _solve_joint(arm: Arm, i: int, chain: Chain, c_i: Column, sense: float) -> Tuple[Column, Column]:
+    """theta_i from c_i given the chain up to link i (law of cosines at pivot O_i); also the cosine
+    (|.| <= 1 valid)."""
+    (body_from, local_from), (body_to, local_to) = _per_arm(arm).mounts[i]
+    other_body, other_local, local = ((body_from, local_from, local_to) if body_to == i + 1
+                                      else (body_to, local_to, local_from))
+    pivot_x, pivot_z = chain.origin[i + 1]
+    other_x, other_z = chain.point(other_body, other_local)
+    ux, uz = other_x - pivot_x, other_z - pivot_z
+    geometry = column_math(ux)                       # plain floats for the boom: both points are fixed
+    d = geometry.sqrt(ux * ux + uz * uz)
+    r = math.hypot(*local)
+    cosine = (r * r + d * d - c_i * c_i) / (2.0 * d * r)
+    angle = column_math(cosine)
+    clipped = np.clip(cosine, -1.0, 1.0) if angle is np else min(max(cosine, -1.0), 1.0)
+    theta = difference(geometry.arctan2(uz, ux) + sense * angle.arccos(clipped) - math.atan2(local[1], local[0]),
+                       chain.angle[i])
     return theta, cosine
+
+
+def solve_lengths(arm: Arm, c: np.ndarray, cd: Optional[np.ndarray] = None, cdd: Optional[np.ndarray] = None
+                  ) -> Tuple[np.ndarray, CylinderMap]:
+    """q (..., 3) from cylinder lengths and the CylinderMap at q, whose chain carries qd = J_c^-1 cd and
+    qdd = J_c^-1 (cdd - beta(q, qd)) when the rates are given (see :func:`joints_from_lengths`)."""
+    c = np.asarray(c, dtype=np.float64)
+    describe = _describe_lengths(c.reshape(-1, 3), arm.cylinder_names)
+    given_rates = {name: np.broadcast_to(np.asarray(v, dtype=np.float64), c.shape).reshape(-1, 3)
+                   for name, v in (("cd", cd), ("cdd", cdd)) if v is not None}
+    check_finite(describe, c=c.reshape(-1, 3), **given_rates)
+    stroke_check(arm, c)
+    if cd is None and cdd is not None:
+        raise ValueError("joints_from_lengths: cdd given without cd")
+    sense = _per_arm(arm).senses
+    chain = Chain(arm)
+    for i in range(3):
+        theta, cosine = _solve_joint(arm, i, chain, c[..., i], sense[i])
+        broken = np.abs(cosine).reshape(-1) > 1.0
+        if broken.any():
+            index = int(np.flatnonzero(broken)[0])
+            name = arm.cylinder_names[i]
+            raise ReachError(index, "no assembly", f"{describe(index)}: {name} cannot close its triangle "
+                             f"with the pins at these lengths", name, float(c.reshape(-1, 3)[index, i]))
+        chain.add_link(wrap_joint(arm, i, theta))
+    q = stack_columns(chain.theta, c.shape[:-1])
+    check_joint_limits(arm, q, describe)
+    cylinders = CylinderMap(arm, chain)
+    if cd is not None:
+        jacobian = Solver3(cylinders.jacobian_rows())
+        cd = np.broadcast_to(np.asarray(cd, dtype=np.float64), q.shape)
+        qd = jacobian.solve([cd[..., k] for k in range(3)])
+        qdd = None
+        if cdd is not None:
+            chain.set_motion(qd)
+            beta = cylinders.accelerations()
+            cdd = np.broadcast_to(np.asarray(cdd, dtype=np.float64), q.shape)
+            qdd = jacobian.solve([difference(cdd[..., k], beta[k]) for k in range(3)])
+        chain.set_motion(qd, qdd)
+    return q, cylinders
 
 
 def joints_from_lengths(arm: Arm, c: np.ndarray, cd: Optional[np.ndarray] = None,
@@ -160,36 +282,13 @@ def joints_from_lengths(arm: Arm, c: np.ndarray, cd: Optional[np.ndarray] = None
     outside a stroke ("stroke"), that cannot be assembled ("no assembly") or outside the joint limits,
     or whose c, cd or cdd holds a NaN or inf ("not finite").
     """
-    c = np.asarray(c, dtype=np.float64)
-    describe = _describe_lengths(c.reshape(-1, 3), arm.cylinder_names)
-    given_rates = {name: np.broadcast_to(np.asarray(v, dtype=np.float64), c.shape).reshape(-1, 3)
-                   for name, v in (("cd", cd), ("cdd", cdd)) if v is not None}
-    check_finite(describe, c=c.reshape(-1, 3), **given_rates)
-    stroke_check(arm, c)
-    sense = senses(arm)
-    q = np.zeros(c.shape)
-    for i in range(3):
-        theta, cosine = _solve_joint(arm, i, q, c[..., i], sense[i])
-        broken = np.abs(cosine).reshape(-1) > 1.0
-        if broken.any():
-            index = int(np.flatnonzero(broken)[0])
-            name = arm.cylinder_names[i]
-            raise ReachError(index, "no assembly", f"{describe(index)}: {name} cannot close its triangle "
-                             f"with the pins at these lengths", name, float(c.reshape(-1, 3)[index, i]))
-        q[..., i] = theta
-    q = wrap_to_limits(arm, q)
-    check_joint_limits(arm, q, describe)
+    q, cylinders = solve_lengths(arm, c, cd, cdd)
     if cd is None:
-        if cdd is not None:
-            raise ValueError("joints_from_lengths: cdd given without cd")
         return q
-    jac = jacobian(arm, q)
-    qd = solve_batched(jac, np.broadcast_to(np.asarray(cd, dtype=np.float64), q.shape))
-    qdd = None
-    if cdd is not None:
-        qdd = solve_batched(jac, np.broadcast_to(np.asarray(cdd, dtype=np.float64), q.shape) - bias(arm, q, qd))
-    return q, qd, qdd
+    chain = cylinders.chain
+    qdd = None if cdd is None else stack_columns(chain.joint_accels, q.shape[:-1])
+    return q, stack_columns(chain.joint_rates, q.shape[:-1]), qdd
 
 
-__all__ = ["mount_points", "lengths", "jacobian", "rates", "accelerations", "bias",
-           "stroke_limits", "stroke_fraction", "stroke_check", "senses", "joints_from_lengths"]
+__all__ = ["CylinderMap", "mount_points", "lengths", "jacobian", "rates", "accelerations", "bias",
+           "stroke_limits", "stroke_fraction", "stroke_check", "senses", "solve_lengths", "joints_from_lengths"]

@@ -17,9 +17,17 @@ vectors s_m (s_m = l_m e(phi_m) for the links before k, s_k = R(phi_k) p) gives 
 acceleration (eqs. 16, 17, the paper's derivative of the matrix of eq. 12) and Jacobian (eq. 19, partial
 velocities):
 
-    dP/dt   = sum_m phid_m  perp(s_m)
-    d2P/dt2 = sum_m (phidd_m perp(s_m) - phid_m^2 s_m)        perp([x, z]) = [-z, x]
-    dP/dq_j = sum_{m >= j} perp(s_m) = perp(P - O_j)
+    dP/dt   = sum_m phid_m  perp(s_m)                      = dO_k/dt + phid_k perp(R(phi_k) p)
+    d2P/dt2 = sum_m (phidd_m perp(s_m) - phid_m^2 s_m)     = d2O_k/dt2 + phidd_k perp(R p) - phid_k^2 R p
+    dP/dq_j = sum_{m >= j} perp(s_m) = perp(P - O_j)        perp([x, z]) = [-z, x]
+
+(the right-hand forms are what is computed: the pins' velocities and accelerations once, then any point).
+
+Speed: every formula works on :class:`Chain`, which holds the pins, the link angles and their cosines and
+sines as *columns* (one array per quantity with the batch's leading shape, computed once and reused by the
+forward kinematics, the Jacobians, the cylinders and the dynamics), or as plain floats for a single sample
+given as Python floats (the force condition's time stepper: ``math``, no numpy overhead). Small 3x3
+systems are solved per sample by the adjugate over columns (:class:`Solver3`), not by batched LAPACK.
 
 The inverse (section 2.2: the tip position alone does not fix the joints, so the bucket angle phi is
 prescribed) is closed form: wrist C = tip - l3 e(phi), the law of cosines in triangle A-B-C gives theta2
@@ -31,12 +39,22 @@ shape; there are no Python loops over samples.
 """
 from __future__ import annotations
 
-from typing import Optional, Tuple
+import math
+from typing import List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from .arm import Arm
 from .config import BODY_NAMES
+
+#: A per-sample quantity: an array of the batch's leading shape, or a plain float when one sample is given
+#: as Python floats (the scalar fast path: ``math`` instead of numpy, no array overhead). The plain float
+#: 0.0 also stands for a column that is zero by structure (e.g. dP/dq_j of a point the joint does not move).
+Column = Union[float, np.ndarray]
+#: A planar vector (x, z) of columns.
+Pair = Tuple[Column, Column]
+#: A 3x3 matrix of columns, row by row.
+Matrix3 = Sequence[Sequence[Column]]
 
 
 class ReachError(ValueError):
@@ -60,21 +78,6 @@ def unit(angle: np.ndarray) -> np.ndarray:
     return np.stack([np.cos(angle), np.sin(angle)], axis=-1)
 
 
-def perp(v: np.ndarray) -> np.ndarray:
-    """Rotation by +90 deg in the arm plane: [x, z] -> [-z, x] (d/dangle of a rotating vector)."""
-    v = np.asarray(v, dtype=np.float64)
-    return np.stack([-v[..., 1], v[..., 0]], axis=-1)
-
-
-def rotate(angle: np.ndarray, local_xz: np.ndarray) -> np.ndarray:
-    """R(angle) @ local_xz for planar points, broadcasting (..., ) angles over (..., 2) points."""
-    angle = np.asarray(angle, dtype=np.float64)
-    local_xz = np.asarray(local_xz, dtype=np.float64)
-    c, s = np.cos(angle), np.sin(angle)
-    x, z = local_xz[..., 0], local_xz[..., 1]
-    return np.stack([c * x - s * z, s * x + c * z], axis=-1)
-
-
 def link_angles(q: np.ndarray) -> np.ndarray:
     """Absolute link angles [phi1, phi2, phi3] = cumulative sums of q (..., 3)."""
     return np.cumsum(np.asarray(q, dtype=np.float64), axis=-1)
@@ -87,111 +90,356 @@ def body_index(body: str) -> int:
     return BODY_NAMES.index(body)
 
 
+# ---------------------------------------------------------------------------------- column arithmetic
+class _ScalarMath:
+    """The functions the column code needs, for plain floats, under their numpy names."""
+
+    cos, sin, sqrt, arctan2, arccos = math.cos, math.sin, math.sqrt, math.atan2, math.acos
+
+
+def column_math(value: Column):
+    """``math`` functions for a plain float, numpy for arrays and numpy scalars (same rounding as a batch)."""
+    return _ScalarMath if type(value) is float else np
+
+
+def is_zero(value: Column) -> bool:
+    """True for a structural zero (the plain float 0.0)."""
+    return type(value) is float and value == 0.0
+
+
+def product(a: Column, b: Column) -> Column:
+    """a * b, without array work when either factor is a structural zero or the plain float 1.0."""
+    if is_zero(a) or is_zero(b):
+        return 0.0
+    if type(a) is float and a == 1.0:
+        return b
+    if type(b) is float and b == 1.0:
+        return a
+    return a * b
+
+
+def total(*terms: Column) -> Column:
+    """The sum of columns, skipping structural zeros."""
+    out: Column = 0.0
+    for term in terms:
+        if not is_zero(term):
+            out = term if is_zero(out) else out + term
+    return out
+
+
+def difference(a: Column, b: Column) -> Column:
+    """a - b, skipping structural zeros."""
+    if is_zero(b):
+        return a
+    return -b if is_zero(a) else a - b
+
+
+def stack_columns(columns: Sequence[Column], shape: Tuple[int, ...]) -> np.ndarray:
+    """Columns -> one array ``shape + (len(columns),)`` (plain floats broadcast)."""
+    out = np.empty(tuple(shape) + (len(columns),))
+    for k, column in enumerate(columns):
+        out[..., k] = column
+    return out
+
+
+def stack_matrix(rows: Matrix3, shape: Tuple[int, ...]) -> np.ndarray:
+    """A matrix of columns -> one array ``shape + (rows, cols)``."""
+    out = np.empty(tuple(shape) + (len(rows), len(rows[0])))
+    for i, row in enumerate(rows):
+        for j, column in enumerate(row):
+            out[..., i, j] = column
+    return out
+
+
+def transpose(rows: Matrix3) -> List[List[Column]]:
+    """The transposed matrix of columns."""
+    return [list(column) for column in zip(*rows)]
+
+
+class Solver3:
+    """``M x = r`` for a 3x3 matrix of columns (one matrix per sample) by the adjugate (Cramer's rule):
+    factored once, solved for any number of right-hand sides; structural zeros of M cost nothing."""
+
+    def __init__(self, rows: Matrix3):
+        (a, b, c), (d, e, f), (g, h, i) = rows
+
+        def minor(p: Column, q: Column, r: Column, s: Column) -> Column:
+            return difference(product(p, q), product(r, s))
+
+        cofactors = ((minor(e, i, f, h), minor(f, g, d, i), minor(d, h, e, g)),
+                     (minor(c, h, b, i), minor(a, i, c, g), minor(b, g, a, h)),
+                     (minor(b, f, c, e), minor(c, d, a, f), minor(a, e, b, d)))
+        determinant = total(product(a, cofactors[0][0]), product(b, cofactors[0][1]), product(c, cofactors[0][2]))
+        self.adjugate = transpose(cofactors)
+        self.inverse_determinant = 1.0 / determinant
+
+    def solve(self, rhs: Sequence[Column]) -> List[Column]:
+        """x (3 columns) with M x = rhs."""
+        return [product(total(*(product(m, r) for m, r in zip(row, rhs))), self.inverse_determinant)
+                for row in self.adjugate]
+
+
+def matrix_vector(rows: Matrix3, x: Sequence[Column]) -> List[Column]:
+    """M x for a matrix of columns."""
+    return [total(*(product(m, v) for m, v in zip(row, x))) for row in rows]
+
+
+# ------------------------------------------------------------------------------------ the chain at q
+class Chain:
+    """The arm at joint angles q, each quantity computed once and reused by every formula of this module,
+    of ``cylinders`` and of ``dynamics``: the joint and link angles with their cosines and sines, the pins
+    A, B, C (eqs. 10-11) and, after :meth:`set_motion`, the link rates and accelerations and the pins'
+    velocities and accelerations (eqs. 16-17).
+
+    Everything is held as columns (:data:`Column`); bodies are numbered 0 base, 1 boom, 2 stick, 3 bucket,
+    and joint j (0..2) turns body j + 1 and everything after it about the pin ``origin[j + 1]``.
+    ``q``: an array (..., 3) or three plain floats; ``Chain(arm)`` starts with no link and
+    :meth:`add_link` extends it joint by joint (the sequential inverse of ``cylinders``).
+
+    The link angles phi_k are sums of joint angles; their cosines and sines follow from those of the
+    joint angles by the angle-addition formulas, so the trigonometric functions run once per joint (Kane's
+    equations take the same joint-angle cosines and sines: :attr:`joint_trig`).
+    """
+
+    def __init__(self, arm: Arm, q: Optional[Union[np.ndarray, Sequence[float]]] = None):
+        self.arm = arm
+        self.lengths = tuple(float(v) for v in arm.lengths)
+        self.math = np
+        self.shape: Tuple[int, ...] = ()
+        self.theta: List[Column] = []
+        self.joint_cos: List[Column] = []
+        self.joint_sin: List[Column] = []
+        self.angle: List[Column] = [0.0]             # per body: base 0, then phi1, phi2, phi3
+        self.cos: List[Column] = [1.0]
+        self.sin: List[Column] = [0.0]
+        ax, az = (float(v) for v in arm.boom_foot)
+        self.origin: List[Pair] = [(0.0, 0.0), (ax, az)]
+        self.joint_rates: Optional[List[Column]] = None
+        self.joint_accels: Optional[List[Column]] = None
+        self.rate: Optional[List[Column]] = None
+        self.accel: Optional[List[Column]] = None
+        self.origin_velocity: Optional[List[Pair]] = None
+        self.origin_acceleration: Optional[List[Pair]] = None
+        if q is not None:
+            for k in range(3):
+                self.add_link(q[..., k] if isinstance(q, np.ndarray) else q[k])
+
+    # ------------------------------------------------------------------ construction
+    def add_link(self, theta: Column) -> None:
+        """Append the next joint angle (boom, then stick, then bucket)."""
+        k = len(self.theta)
+        if k == 0:
+            self.math = column_math(theta)
+            self.shape = np.shape(theta)
+        c, s = self.math.cos(theta), self.math.sin(theta)
+        self.theta.append(theta)
+        self.joint_cos.append(c)
+        self.joint_sin.append(s)
+        if k == 0:
+            self.angle.append(theta)
+            self.cos.append(c)
+            self.sin.append(s)
+        else:
+            parent_cos, parent_sin = self.cos[k], self.sin[k]
+            self.angle.append(self.angle[k] + theta)
+            self.cos.append(parent_cos * c - parent_sin * s)
+            self.sin.append(parent_sin * c + parent_cos * s)
+        if k < 2:
+            ox, oz = self.origin[k + 1]
+            length = self.lengths[k]
+            self.origin.append((ox + length * self.cos[k + 1], oz + length * self.sin[k + 1]))
+
+    @property
+    def joint_trig(self) -> Tuple[Column, ...]:
+        """(cos theta1, cos theta2, cos theta3, sin theta1, sin theta2, sin theta3)."""
+        return (*self.joint_cos, *self.joint_sin)
+
+    def set_motion(self, qd, qdd=None) -> "Chain":
+        """Set joint rates qd and accelerations qdd (arrays (..., 3) or three plain floats; qdd None: zero,
+        the velocity-product terms alone); returns the chain."""
+        rates = [qd[..., k] for k in range(3)] if isinstance(qd, np.ndarray) else list(qd)
+        accels = ([0.0] * 3 if qdd is None else
+                  [qdd[..., k] for k in range(3)] if isinstance(qdd, np.ndarray) else list(qdd))
+        self.joint_rates, self.joint_accels = rates, accels
+        self.rate, self.accel = [0.0], [0.0]
+        velocity, acceleration = [(0.0, 0.0), (0.0, 0.0)], [(0.0, 0.0), (0.0, 0.0)]
+        for k in range(3):
+            self.rate.append(total(self.rate[k], rates[k]))
+            self.accel.append(total(self.accel[k], accels[k]))
+        for body in (1, 2):                          # pin of body + 1 = origin + l e(phi) (eqs. 16-17)
+            w, alpha = self.rate[body], self.accel[body]
+            length = self.lengths[body - 1]
+            ex, ez = length * self.cos[body], length * self.sin[body]
+            (vx, vz), (ax, az) = velocity[body], acceleration[body]
+            w2 = product(w, w)
+            velocity.append((difference(vx, product(w, ez)), total(vz, product(w, ex))))
+            acceleration.append((difference(difference(ax, product(alpha, ez)), product(w2, ex)),
+                                 difference(total(az, product(alpha, ex)), product(w2, ez))))
+        self.origin_velocity, self.origin_acceleration = velocity, acceleration
+        return self
+
+    # ------------------------------------------------------------------ points of the bodies
+    def _lever(self, body: int, local) -> Pair:
+        """R(phi_body) p: the point ``local`` of ``body`` from the body's origin, in base_link axes."""
+        if isinstance(local, np.ndarray):
+            x, z = local[..., 0], local[..., 1]
+        else:
+            x, z = local
+        c, s = self.cos[body], self.sin[body]
+        return c * x - s * z, s * x + c * z
+
+    def point(self, body: int, local) -> Pair:
+        """Base_link (x, z) of the point ``local`` ([x, z] in the body frame) of ``body`` (eq. 12)."""
+        if body == 0:
+            return (local[..., 0], local[..., 1]) if isinstance(local, np.ndarray) else tuple(local)
+        (ox, oz), (rx, rz) = self.origin[body], self._lever(body, local)
+        return ox + rx, oz + rz
+
+    def point_velocity(self, body: int, local) -> Pair:
+        """d(x, z)/dt of a body point (eq. 16): the origin's velocity + phid_body perp(R p)."""
+        if body == 0:
+            return 0.0, 0.0
+        (vx, vz), (rx, rz), w = self.origin_velocity[body], self._lever(body, local), self.rate[body]
+        return difference(vx, product(w, rz)), total(vz, product(w, rx))
+
+    def point_acceleration(self, body: int, local) -> Pair:
+        """d2(x, z)/dt2 of a body point (eq. 17): the origin's + phidd perp(R p) - phid^2 R p."""
+        if body == 0:
+            return 0.0, 0.0
+        (ax, az), (rx, rz) = self.origin_acceleration[body], self._lever(body, local)
+        w, alpha = self.rate[body], self.accel[body]
+        w2 = product(w, w)
+        return (difference(difference(ax, product(alpha, rz)), product(w2, rx)),
+                difference(total(az, product(alpha, rx)), product(w2, rz)))
+
+    def point_jacobian(self, body: int, local, point: Optional[Pair] = None) -> List[Pair]:
+        """d(x, z)/dq_j of a body point for j = 0, 1, 2 (eq. 19): perp(P - O_j) for the joints before the
+        body, structural zeros after it. ``point``: P if already known."""
+        px, pz = self.point(body, local) if point is None else point
+        columns: List[Pair] = []
+        for j in range(3):
+            if j < body:
+                ox, oz = self.origin[j + 1]
+                columns.append((oz - pz, px - ox))
+            else:
+                columns.append((0.0, 0.0))
+        return columns
+
+    def generalized_force(self, body: int, local, force: Pair) -> List[Column]:
+        """Generalised forces (3 columns) of a force (Fx, Fz) acting at a body point: J_P^T F (virtual work)."""
+        fx, fz = force
+        return [total(product(jx, fx), product(jz, fz)) for jx, jz in self.point_jacobian(body, local)]
+
+
+def tip_local(arm: Arm) -> Tuple[float, float]:
+    """The cutting edge in the bucket frame: (l3, 0)."""
+    return float(arm.lengths[2]), 0.0
+
+
+def _local_array(local_xz) -> np.ndarray:
+    return np.asarray(local_xz, dtype=np.float64)
+
+
+def _leading_shape(chain: Chain, local: np.ndarray) -> Tuple[int, ...]:
+    return np.broadcast_shapes(chain.shape, local.shape[:-1])
+
+
 def joint_origins(arm: Arm, q: np.ndarray) -> np.ndarray:
     """Pins A, B, C (origins of the boom, stick and bucket frames) in base_link, shape (..., 3, 2)."""
-    phi = link_angles(q)
-    a = np.broadcast_to(arm.boom_foot, phi.shape[:-1] + (2,))
-    b = a + arm.lengths[0] * unit(phi[..., 0])
-    c = b + arm.lengths[1] * unit(phi[..., 1])
-    return np.stack([a, b, c], axis=-2)
-
-
-def _segments(arm: Arm, q: np.ndarray, body: str, local_xz) -> Tuple[np.ndarray, int]:
-    """Segment vectors s_m (..., k, 2) from A to a point of body k (k = body index), and k."""
-    k = body_index(body)
-    phi = link_angles(q)
-    local = np.asarray(local_xz, dtype=np.float64)
-    shape = np.broadcast_shapes(phi.shape[:-1], local.shape[:-1])
-    if k == 0:
-        return np.zeros(shape + (0, 2)), 0
-    segs = [arm.lengths[m] * unit(phi[..., m]) for m in range(k - 1)]
-    segs.append(rotate(phi[..., k - 1], local))
-    return np.stack([np.broadcast_to(s, shape + (2,)) for s in segs], axis=-2), k
+    chain = Chain(arm, np.asarray(q, dtype=np.float64))
+    return stack_matrix(chain.origin[1:], chain.shape)
 
 
 def point_position(arm: Arm, q: np.ndarray, body: str, local_xz) -> np.ndarray:
     """Base_link [x, z] of the point ``local_xz`` of ``body`` ("base", "boom", "stick", "bucket"), eq. (12)."""
-    segs, k = _segments(arm, q, body, local_xz)
-    if k == 0:
-        return np.broadcast_to(np.asarray(local_xz, dtype=np.float64), segs.shape[:-2] + (2,)).copy()
-    return arm.boom_foot + segs.sum(axis=-2)
+    k, local = body_index(body), _local_array(local_xz)
+    chain = Chain(arm, np.asarray(q, dtype=np.float64))
+    return stack_columns(chain.point(k, local), _leading_shape(chain, local))
 
 
 def point_jacobian(arm: Arm, q: np.ndarray, body: str, local_xz) -> np.ndarray:
     """d[x, z]/dq of a body point, shape (..., 2, 3) (eq. 19: partial velocities)."""
-    segs, k = _segments(arm, q, body, local_xz)
-    cols = np.zeros(segs.shape[:-2] + (2, 3))
-    if k:
-        # column j = sum of perp(s_m) over m >= j (cumulative sum from the tip end)
-        cols[..., :k] = np.swapaxes(np.flip(np.cumsum(np.flip(perp(segs), -2), axis=-2), -2), -1, -2)
-    return cols
+    k, local = body_index(body), _local_array(local_xz)
+    chain = Chain(arm, np.asarray(q, dtype=np.float64))
+    return stack_matrix(transpose(chain.point_jacobian(k, local)), _leading_shape(chain, local))
 
 
 def point_velocity(arm: Arm, q: np.ndarray, qd: np.ndarray, body: str, local_xz) -> np.ndarray:
     """d[x, z]/dt of a body point (eq. 16), shape (..., 2)."""
-    segs, k = _segments(arm, q, body, local_xz)
-    phid = link_angles(qd)[..., :k, None]
-    return (phid * perp(segs)).sum(axis=-2)
+    k, local = body_index(body), _local_array(local_xz)
+    chain = Chain(arm, np.asarray(q, dtype=np.float64)).set_motion(np.asarray(qd, dtype=np.float64))
+    shape = np.broadcast_shapes(_leading_shape(chain, local), np.shape(qd)[:-1])
+    return stack_columns(chain.point_velocity(k, local), shape)
 
 
 def point_acceleration(arm: Arm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, body: str,
                        local_xz) -> np.ndarray:
     """d2[x, z]/dt2 of a body point (eq. 17, with the centripetal terms), shape (..., 2)."""
-    segs, k = _segments(arm, q, body, local_xz)
-    phid = link_angles(qd)[..., :k, None]
-    phidd = link_angles(qdd)[..., :k, None]
-    return (phidd * perp(segs) - phid ** 2 * segs).sum(axis=-2)
+    k, local = body_index(body), _local_array(local_xz)
+    chain = Chain(arm, np.asarray(q, dtype=np.float64)).set_motion(np.asarray(qd, dtype=np.float64),
+                                                                   np.asarray(qdd, dtype=np.float64))
+    shape = np.broadcast_shapes(_leading_shape(chain, local), np.shape(qd)[:-1], np.shape(qdd)[:-1])
+    return stack_columns(chain.point_acceleration(k, local), shape)
 
 
 # ------------------------------------------------------------------------------------- the bucket tip
-def _tip_local(arm: Arm) -> np.ndarray:
-    return np.array([arm.lengths[2], 0.0])
-
-
 def transforms(arm: Arm, q: np.ndarray) -> np.ndarray:
     """Homogeneous base_link -> boom, stick, bucket transforms (eqs. 7-11 with the offset A), (..., 3, 4, 4).
 
     3-D matrices in base_link axes: rotation by phi_k about -y, translation [O_x, 0, O_z]; identical to
     Pinocchio's ``data.oMi[joint_id].homogeneous`` of the three joints.
     """
-    phi = link_angles(q)
-    origins = joint_origins(arm, q)
-    c, s = np.cos(phi), np.sin(phi)
-    out = np.zeros(phi.shape + (4, 4))
-    out[..., 0, 0], out[..., 0, 2] = c, -s
-    out[..., 2, 0], out[..., 2, 2] = s, c
-    out[..., 1, 1] = out[..., 3, 3] = 1.0
-    out[..., 0, 3], out[..., 2, 3] = origins[..., 0], origins[..., 1]
+    chain = Chain(arm, np.asarray(q, dtype=np.float64))
+    out = np.zeros(chain.shape + (3, 4, 4))
+    for k in range(3):
+        c, s = chain.cos[k + 1], chain.sin[k + 1]
+        frame = out[..., k, :, :]
+        frame[..., 0, 0], frame[..., 0, 2] = c, -s
+        frame[..., 2, 0], frame[..., 2, 2] = s, c
+        frame[..., 1, 1] = frame[..., 3, 3] = 1.0
+        frame[..., 0, 3], frame[..., 2, 3] = chain.origin[k + 1]
     return out
+
+
+def tip_jacobian_rows(chain: Chain) -> List[List[Column]]:
+    """d[x, z, phi]/dq of the tip as rows of columns (phi = theta1 + theta2 + theta3: a row of ones)."""
+    return transpose(chain.point_jacobian(3, tip_local(chain.arm))) + [[1.0, 1.0, 1.0]]
 
 
 def tip_position(arm: Arm, q: np.ndarray) -> np.ndarray:
     """Bucket tip (cutting edge) [x, z] in base_link, eqs. (11)-(12) corrected, shape (..., 2)."""
-    return point_position(arm, q, "bucket", _tip_local(arm))
+    return point_position(arm, q, "bucket", tip_local(arm))
 
 
 def tip_jacobian(arm: Arm, q: np.ndarray) -> np.ndarray:
     """d[x, z, phi]/dq of the tip, shape (..., 3, 3)."""
-    jac_xz = point_jacobian(arm, q, "bucket", _tip_local(arm))
-    ones = np.ones(jac_xz.shape[:-2] + (1, 3))
-    return np.concatenate([jac_xz, ones], axis=-2)
+    chain = Chain(arm, np.asarray(q, dtype=np.float64))
+    return stack_matrix(tip_jacobian_rows(chain), chain.shape)
 
 
 def tip_velocity(arm: Arm, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """Tip velocity [xd, zd] (eq. 16), shape (..., 2)."""
-    return point_velocity(arm, q, qd, "bucket", _tip_local(arm))
+    return point_velocity(arm, q, qd, "bucket", tip_local(arm))
 
 
 def tip_acceleration(arm: Arm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
     """Tip acceleration [xdd, zdd] (eq. 17), shape (..., 2)."""
-    return point_acceleration(arm, q, qd, qdd, "bucket", _tip_local(arm))
+    return point_acceleration(arm, q, qd, qdd, "bucket", tip_local(arm))
 
 
 # ------------------------------------------------------------------------------------------- inverse
+def _wrap(angle, mid):
+    return mid + np.mod(angle - mid + np.pi, 2.0 * np.pi) - np.pi
+
+
 def wrap_to_limits(arm: Arm, q: np.ndarray) -> np.ndarray:
     """Each angle shifted by a multiple of 2 pi into the 2 pi window centred on its joint range."""
-    mid = 0.5 * (arm.joint_lower + arm.joint_upper)
-    return mid + np.mod(np.asarray(q, dtype=np.float64) - mid + np.pi, 2.0 * np.pi) - np.pi
+    return _wrap(np.asarray(q, dtype=np.float64), 0.5 * (arm.joint_lower + arm.joint_upper))
+
+
+def wrap_joint(arm: Arm, j: int, theta: Column) -> Column:
+    """wrap_to_limits for the angle of joint j alone."""
+    return _wrap(theta, 0.5 * (arm.joint_lower[j] + arm.joint_upper[j]))
 
 
 def elbow_sign(arm: Arm) -> float:
@@ -240,27 +488,30 @@ def check_joint_limits(arm: Arm, q: np.ndarray, describe) -> None:
                      f"[{arm.joint_lower[j]:.6g}, {arm.joint_upper[j]:.6g}] rad (joint limit)", name, value)
 
 
+
 def inverse(arm: Arm, tip_xz: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """Joint angles q (..., 3) putting the tip at ``tip_xz`` (..., 2) with bucket angle ``phi`` (...,).
 
-    Closed form (wrist, law of cosines); ReachError for the first sample that is too far, too close
-    or outside the joint limits.
+    Closed form (wrist, law of cosines); ReachError for the first sample that is not finite, too far,
+    too close or outside the joint limits.
     """
     tip = np.asarray(tip_xz, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
     shape = np.broadcast_shapes(tip.shape[:-1], phi.shape)
     tip = np.broadcast_to(tip, shape + (2,))
     phi = np.broadcast_to(phi, shape)
-    l1, l2, l3 = arm.lengths
-    wrist = tip - l3 * unit(phi) - arm.boom_foot
-    r = np.hypot(wrist[..., 0], wrist[..., 1])
-    cos2 = (r ** 2 - l1 ** 2 - l2 ** 2) / (2.0 * l1 * l2)
 
     def describe(i: int) -> str:
         x, z = tip.reshape(-1, 2)[i]
         return f"point {i} (x={x:.6g}, z={z:.6g}, pitch={phi.reshape(-1)[i]:.6g})"
 
     check_finite(describe, tip_xz=tip.reshape(-1, 2), phi=phi.reshape(-1))
+    l1, l2, l3 = (float(v) for v in arm.lengths)
+    ax, az = (float(v) for v in arm.boom_foot)
+    wrist_x = tip[..., 0] - l3 * np.cos(phi) - ax
+    wrist_z = tip[..., 1] - l3 * np.sin(phi) - az
+    r = np.sqrt(wrist_x * wrist_x + wrist_z * wrist_z)
+    cos2 = (r * r - (l1 ** 2 + l2 ** 2)) / (2.0 * l1 * l2)
     flat_r = r.reshape(-1)
     failures = [(index, reason, bound, relation) for index, reason, bound, relation in (
         (_first(flat_r > l1 + l2), "too far", l1 + l2, "more than l1 + l2"),
@@ -271,17 +522,32 @@ def inverse(arm: Arm, tip_xz: np.ndarray, phi: np.ndarray) -> np.ndarray:
                          f"{describe(index)}: out of reach: the wrist (pin C) is {flat_r[index]:.6g} m from "
                          f"the boom foot, {relation} = {bound:.6g} m ({reason})", None, float(flat_r[index]))
 
-    theta2 = elbow_sign(arm) * np.arccos(np.clip(cos2, -1.0, 1.0))
-    theta1 = np.arctan2(wrist[..., 1], wrist[..., 0]) - np.arctan2(l2 * np.sin(theta2), l1 + l2 * np.cos(theta2))
+    cos2 = np.clip(cos2, -1.0, 1.0)
+    theta2 = elbow_sign(arm) * np.arccos(cos2)
+    sin2 = np.sin(theta2)
+    theta1 = np.arctan2(wrist_z, wrist_x) - np.arctan2(l2 * sin2, l1 + l2 * cos2)
     theta3 = phi - theta1 - theta2
-    q = wrap_to_limits(arm, np.stack([theta1, theta2, theta3], axis=-1))
+    q = wrap_to_limits(arm, stack_columns((theta1, theta2, theta3), shape))
     check_joint_limits(arm, q, describe)
     return q
 
 
-def solve_batched(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve matrix @ x = rhs for (..., n, n) matrices and (..., n) right-hand sides."""
-    return np.linalg.solve(matrix, rhs[..., None])[..., 0]
+def inverse_motion_chain(arm: Arm, tip_xz, tip_vel, tip_acc, phi, phid, phidd) -> Tuple[np.ndarray, Chain]:
+    """q (..., 3) and the Chain at q with qd and qdd set, from the tip's motion (see :func:`inverse_motion`)."""
+    q = inverse(arm, tip_xz, phi)
+    shape = q.shape[:-1]
+    vel = np.broadcast_to(np.asarray(tip_vel, dtype=np.float64), shape + (2,))
+    acc = np.broadcast_to(np.asarray(tip_acc, dtype=np.float64), shape + (2,))
+    phid = np.broadcast_to(np.asarray(phid, dtype=np.float64), shape)
+    phidd = np.broadcast_to(np.asarray(phidd, dtype=np.float64), shape)
+    check_finite(lambda i: f"point {i}", tip_vel=vel.reshape(-1, 2), tip_acc=acc.reshape(-1, 2),
+                 phid=phid.reshape(-1), phidd=phidd.reshape(-1))
+    chain = Chain(arm, q)
+    jacobian = Solver3(tip_jacobian_rows(chain))
+    qd = jacobian.solve((vel[..., 0], vel[..., 1], phid))
+    bias_x, bias_z = chain.set_motion(qd).point_acceleration(3, tip_local(arm))
+    qdd = jacobian.solve((acc[..., 0] - bias_x, acc[..., 1] - bias_z, phidd))
+    return q, chain.set_motion(qd, qdd)
 
 
 def inverse_motion(arm: Arm, tip_xz, tip_vel, tip_acc, phi, phid, phidd
@@ -291,16 +557,5 @@ def inverse_motion(arm: Arm, tip_xz, tip_vel, tip_acc, phi, phid, phidd
     qd = J^-1 [v; phid],  qdd = J^-1 ([a; phidd] - Jdot qd)  with J = d[x, z, phi]/dq (tip_jacobian);
     Jdot qd is the velocity-product part of eq. (17) (phi is linear in q, so its row is zero).
     """
-    q = inverse(arm, tip_xz, phi)
-    jac = tip_jacobian(arm, q)
-    shape = q.shape[:-1]
-    vel = np.broadcast_to(np.asarray(tip_vel, dtype=np.float64), shape + (2,))
-    acc = np.broadcast_to(np.asarray(tip_acc, dtype=np.float64), shape + (2,))
-    phid = np.broadcast_to(np.asarray(phid, dtype=np.float64), shape)
-    phidd = np.broadcast_to(np.asarray(phidd, dtype=np.float64), shape)
-    check_finite(lambda i: f"point {i}", tip_vel=vel.reshape(-1, 2), tip_acc=acc.reshape(-1, 2),
-                 phid=phid.reshape(-1), phidd=phidd.reshape(-1))
-    qd = solve_batched(jac, np.concatenate([vel, phid[..., None]], axis=-1))
-    bias = tip_acceleration(arm, q, qd, np.zeros_like(qd))
-    qdd = solve_batched(jac, np.concatenate([acc - bias, phidd[..., None]], axis=-1))
-    return q, qd, qdd
+    q, chain = inverse_motion_chain(arm, tip_xz, tip_vel, tip_acc, phi, phid, phidd)
+    return q, stack_columns(chain.joint_rates, q.shape[:-1]), stack_columns(chain.joint_accels, q.shape[:-1])

@@ -246,7 +246,7 @@ class OptimisationResult:
 
 
 def optimize_path(arm: Arm, objective: str, duration: float | None = None, rate_hz: float | None = None,
-                  max_evaluations: int = 120, callback: Callable[[Evaluation], None] | None = None
+                  max_evaluations: int = 200, callback: Callable[[Evaluation], None] | None = None
                   ) -> OptimisationResult:
     """Minimise ``objective`` ("energy" or "peak_power") over :class:`PathShape` with bounded Nelder-Mead.
 

@@ -39,9 +39,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from excavator_ros.model.arm import Arm
-from excavator_ros.model.config import load_config
+from excavator_ros.model.config import default_config_path, load_config
 from excavator_ros.model.pipeline import run_dig
 
 #: Run inputs that are not config keys: they go to run_dig, not to load_config's overrides.
@@ -175,6 +176,8 @@ def _check_range(key: str, rule: Any) -> dict[str, Any] | list[Value]:
 
 
 def _check_count(key: str, value: Any, minimum: int) -> int:
+    if value is None:
+        raise SpecError(key, f"missing (an integer >= {minimum}, required for mode: random)")
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise SpecError(key, f"{value!r} is not an integer >= {minimum}")
     return value
@@ -222,10 +225,6 @@ def parse_spec(raw: Any, known_keys: frozenset[str] | None = None) -> SweepSpec:
 
 def config_keys(config_path: str | Path | None = None) -> frozenset[str]:
     """Every dotted key of the config file that holds a number, string or list (the keys a sweep may set)."""
-    import yaml
-
-    from excavator_ros.model.config import default_config_path
-
     with open(config_path or default_config_path(), encoding="utf-8") as stream:
         raw = yaml.safe_load(stream)
 
@@ -260,18 +259,28 @@ def flatten(summary: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 @lru_cache(maxsize=8)
-def _arm(config_path: str | None, overrides_json: str) -> Arm:
-    """The Arm of a config (built once per worker process for points that share their config values)."""
+def _cached_arm(config_path: str, config_digest: str, overrides_json: str) -> Arm:
     cfg = load_config(config_path, overrides=json.loads(overrides_json))
     return Arm.from_config(cfg)
 
 
-def evaluate_point(point: Mapping[str, Value], config_path: str | None = None) -> dict[str, Any]:
+def _arm(config_path: str | Path | None, overrides: Mapping[str, Value]) -> Arm:
+    """The Arm of the config with ``overrides``, built once per process for points that share their config
+    values (keyed by the file's content too, so a long-lived worker never reuses an edited file's Arm)."""
+    path = Path(config_path) if config_path is not None else default_config_path()
+    try:
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        digest = ""                                   # load_config names the unreadable file
+    return _cached_arm(str(path), digest, json.dumps(dict(overrides), sort_keys=True))
+
+
+def evaluate_point(point: Mapping[str, Value], config_path: str | Path | None = None) -> dict[str, Any]:
     """One sweep row: the point's values, ``point_id``, ``error`` ("" on success) and the flat summary."""
     row: dict[str, Any] = {ID_COLUMN: point_id(point), **point}
     overrides = {key: value for key, value in point.items() if key not in RUN_KEYS}
     try:
-        arm = _arm(None if config_path is None else str(config_path), json.dumps(overrides, sort_keys=True))
+        arm = _arm(config_path, overrides)
         digging = arm.cfg.digging
         result = run_dig(arm, profile=point.get("profile", digging.standard_profile),
                          duration=float(point.get("duration", digging.standard_duration_s)))
@@ -284,6 +293,7 @@ def evaluate_point(point: Mapping[str, Value], config_path: str | None = None) -
     return row
 
 
-def serial_rows(points: Sequence[Mapping[str, Value]], config_path: str | None = None) -> list[dict[str, Any]]:
+def serial_rows(points: Sequence[Mapping[str, Value]], config_path: str | Path | None = None
+                ) -> list[dict[str, Any]]:
     """The rows of ``points`` computed one after the other in this process (the reference for Dask)."""
     return [evaluate_point(point, config_path) for point in points]

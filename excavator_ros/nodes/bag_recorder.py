@@ -16,9 +16,11 @@ SIGKILL loses at most that much; ``excavator bag-repair DIR`` (:func:`excavator_
 rebuilds the summary and metadata.yaml. An existing bag path is refused (error logged, exit code 1).
 
 Readiness: once every subscription exists the node publishes ``recorder_status`` (transient_local JSON:
-``{"state": "recording", "bag": ..., "topics": [...], "counts": {topic: n}}``), then again whenever counts
-changed, every ``status_period_s``. The launcher (excavator_ros.cli.graph) waits for it before it starts
-the simulator; the simulator waits for matched subscribers (``wait_for_subscribers``) before it streams.
+``{"state": "recording", "bag": ..., "topics": [...], "counts": {topic: messages written},
+"matched": {topic: matched publishers}}``), then again whenever counts or matches changed, checked every
+``status_period_s``. The launcher (excavator_ros.cli.graph) starts the simulator once this is received,
+and the nodes that trigger a run only once ``matched`` shows the simulator's streams; the simulator also
+waits for matched subscribers itself (``wait_for_subscribers``) before it streams.
 """
 from __future__ import annotations
 
@@ -40,21 +42,22 @@ from excavator_ros.nodes.common import (
     declare,
     final_log,
     json_status,
+    node_defaults,
     run_node,
 )
 
 NODE_NAME = "bag_recorder"
-DESCRIPTION = __doc__.split("\n\n")[0]
+DEFAULTS = node_defaults(NODE_NAME)
 PARAMS = (
-    Param("bag_path", "", "Bag folder to create (must not exist). Empty: rosbag2_<date>-<time> in the "
+    Param("bag_path", DEFAULTS["bag_path"], "Bag folder to create (must not exist). Empty: rosbag2_<date>-<time> in the "
           "working directory."),
-    Param("storage", "mcap", "Storage plugin.", choices=tuple(STORAGES)),
+    Param("storage", DEFAULTS["storage"], "Storage plugin.", choices=tuple(STORAGES)),
     Param("topics", list(RECORDED_BY_DEFAULT), "Topics to record (relative names follow the namespace)."),
-    Param("flush_period_s", 0.5, "Write the open chunk to disk at least this often (s): the most a SIGKILL "
+    Param("flush_period_s", DEFAULTS["flush_period_s"], "Write the open chunk to disk at least this often (s): the most a SIGKILL "
           "loses.", range=(0.01, 60.0)),
-    Param("status_period_s", 0.2, "Period of recorder_status updates and graph polling for topics of "
+    Param("status_period_s", DEFAULTS["status_period_s"], "Period of recorder_status updates and graph polling for topics of "
           "unknown type (s).", range=(0.01, 60.0)),
-    Param("metadata_json", "", "JSON object stored in the bag's custom_data (one entry per key; "
+    Param("metadata_json", DEFAULTS["metadata_json"], "JSON object stored in the bag's custom_data (one entry per key; "
           "non-string values JSON-encoded), e.g. the run's profile, duration and condition."),
 )
 
@@ -86,7 +89,7 @@ class BagRecorder(Node):
         self.bag_path = bag_path
         self._known = {self.resolve_topic_name(name): spec for name, spec in TOPICS.items()}
         self._pending = []      # resolved names of topics whose type is not known yet
-        self._recorders = []
+        self._recorders = {}    # resolved name -> raw subscription
         for name in dict.fromkeys(p["topics"]):
             resolved = self.resolve_topic_name(name)
             if resolved in self._known:
@@ -95,7 +98,7 @@ class BagRecorder(Node):
                 self._pending.append(resolved)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._status_pub = self.create_publisher(String, "recorder_status", TOPICS["recorder_status"].qos)
-        self._last_counts = None
+        self._last_status = None
         self.create_timer(p["flush_period_s"], self.writer.flush, clock=steady)
         self.create_timer(p["status_period_s"], self._tick, clock=steady)
         self._publish_status()
@@ -111,8 +114,8 @@ class BagRecorder(Node):
         def on_message(data: bytes) -> None:
             write(resolved, cdr_leading_time_ns(data) if stamped else clock.now().nanoseconds, data)
 
-        self._recorders.append(self.create_subscription(spec.msg_class, resolved, on_message, spec.qos,
-                                                            raw=True))
+        self._recorders[resolved] = self.create_subscription(spec.msg_class, resolved, on_message, spec.qos,
+                                                             raw=True)
 
     def _tick(self) -> None:
         if self._pending:
@@ -125,12 +128,13 @@ class BagRecorder(Node):
 
     def _publish_status(self) -> None:
         counts = dict(self.writer.counts)
-        if counts == self._last_counts:
+        matched = {topic: sub.get_publisher_count() for topic, sub in self._recorders.items()}
+        if (counts, matched) == self._last_status:
             return
-        self._last_counts = counts
+        self._last_status = (counts, matched)
         self._status_pub.publish(String(data=json_status(state="recording", bag=str(self.bag_path),
                                                          topics=sorted(counts), pending=self._pending,
-                                                         counts=counts)))
+                                                         counts=counts, matched=matched)))
 
     def destroy_node(self) -> None:
         """Close the bag (summary + metadata.yaml) before the node goes."""

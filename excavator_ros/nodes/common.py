@@ -27,6 +27,7 @@ from importlib import import_module
 
 import numpy as np
 import rclpy
+import yaml
 from builtin_interfaces.msg import Duration as DurationMsg
 from builtin_interfaces.msg import Time as TimeMsg
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -36,7 +37,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from excavator_ros.io.bags import qos_profile as bag_qos_profile
-from excavator_ros.model.arm import PLANAR_TOLERANCE
+from excavator_ros.model import config as model_config
+from excavator_ros.model.arm import PLANAR_TOLERANCE, Arm
 from excavator_ros.model.trajectories import TipPath, check_samples
 
 BASE_FRAME = "base_link"
@@ -117,6 +119,21 @@ POWER_TOTAL = "total"
 
 
 # --------------------------------------------------------------------------------------- parameters
+NODES_CONFIG_ENV = "EXCAVATOR_ROS_NODES_CONFIG"
+
+
+def nodes_config_path():
+    """Where config/nodes.yaml is: $EXCAVATOR_ROS_NODES_CONFIG, ament share, sys.prefix share, source tree
+    (the search of config/excavator.yaml)."""
+    return model_config._find_data_file(NODES_CONFIG_ENV, "config", "nodes.yaml")
+
+
+def node_defaults(node_name: str) -> dict[str, object]:
+    """The ``ros__parameters`` of ``/**/<node_name>`` in config/nodes.yaml: the parameter defaults."""
+    data = yaml.safe_load(nodes_config_path().read_text(encoding="utf-8"))
+    return dict(data[f"/**/{node_name}"]["ros__parameters"])
+
+
 @dataclass(frozen=True)
 class Param:
     """A node parameter: default (its type is the parameter type), description, optional range/choices."""
@@ -128,7 +145,7 @@ class Param:
     choices: tuple[str, ...] = ()
 
     def descriptor(self) -> ParameterDescriptor:
-        text = self.description + (f" One of: {', '.join(self.choices)}." if self.choices else "")
+        text = self.description + (f" One of: {', '.join(map(repr, self.choices))}." if self.choices else "")
         desc = ParameterDescriptor(name=self.name, description=text, read_only=True)
         if self.range is not None and isinstance(self.default, float):
             desc.floating_point_range = [FloatingPointRange(from_value=float(self.range[0]),
@@ -148,7 +165,8 @@ def declare(node: Node, params: Sequence[Param]) -> dict[str, object]:
         except Exception as exc:   # rclpy raises InvalidParameterValueException / type errors
             raise SetupError(f"parameter {p.name}: {' '.join(str(exc).split())}") from None
         if p.choices and values[p.name] not in p.choices:
-            raise SetupError(f"parameter {p.name} = {values[p.name]!r}: must be one of {', '.join(p.choices)}")
+            raise SetupError(f"parameter {p.name} = {values[p.name]!r}: must be one of "
+                             f"{', '.join(map(repr, p.choices))}")
         if isinstance(values[p.name], float) and not math.isfinite(values[p.name]):
             raise SetupError(f"parameter {p.name} = {values[p.name]}: must be finite")
     return values
@@ -298,6 +316,28 @@ def final_log(node: Node, text: str) -> None:
         print(f"[INFO] [{node.get_name()}]: {text}", file=sys.stderr, flush=True)
 
 
+def load_cfg(config_file: str) -> model_config.ExcavatorConfig:
+    """The configuration of a node's ``config_file`` parameter (empty: the installed one)."""
+    try:
+        return model_config.load_config(config_file or None)
+    except (ValueError, OSError) as exc:
+        raise SetupError(f"parameter config_file = {config_file!r}: {' '.join(str(exc).split())}") from None
+
+
+def load_arm(config_file: str, urdf_file: str = "", robot_description: str = "") -> Arm:
+    """The Arm of a node from its parameters (empty: the installed config / URDF generated from it);
+    SetupError naming the parameter when a file or its content is unusable."""
+    if urdf_file and robot_description:
+        raise SetupError("parameters urdf_file and robot_description: give one of them, not both")
+    cfg = load_cfg(config_file)
+    name, value = ("urdf_file", urdf_file) if urdf_file else ("robot_description", robot_description)
+    try:
+        return Arm.from_urdf(value, cfg) if value else Arm.from_config(cfg)
+    except (ValueError, OSError) as exc:
+        shown = value if name == "urdf_file" else f"<{len(value)} characters>"
+        raise SetupError(f"parameter {name} = {shown!r}: {' '.join(str(exc).split())}") from None
+
+
 def json_status(**fields: object) -> str:
     """A status String payload: compact JSON with sorted keys."""
     return json.dumps(fields, sort_keys=True, separators=(",", ":"))
@@ -354,7 +394,7 @@ def usage(prog: str, description: str, params: Sequence[Param]) -> str:
     lines = [f"usage: {prog} [--help] [--ros-args ...]", "", description.strip(), "", "parameters:"]
     for p in params:
         extra = f" range [{p.range[0]}, {p.range[1]}]" if p.range else ""
-        extra += f" one of {', '.join(p.choices)}" if p.choices else ""
+        extra += f" one of {', '.join(map(repr, p.choices))}" if p.choices else ""
         lines.append(f"  {p.name} (default {p.default!r}{extra}): {p.description}")
     return "\n".join(lines)
 

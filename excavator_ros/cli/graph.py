@@ -1,0 +1,362 @@
+"""The one launcher of the excavator node graph: separate processes on a private ROS domain.
+
+Used by ``excavator dig`` / ``study`` and by the process-level tests (test/ros/).
+
+:class:`ProcessGraph`
+    leases an unused ``ROS_DOMAIN_ID`` (:class:`DomainLease`: one ``flock``-ed file per id under
+    ``$TMPDIR/excavator_ros_domains``, so parallel runs and pytest-xdist workers never share a domain),
+    sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, starts each node as
+    ``python -m excavator_ros.nodes.<executable> --ros-args --params-file <file> [-r __ns:=...]`` with its
+    stdout/stderr in ``<log_dir>/<name>.log``, waits for conditions with deadlines while watching for a
+    child that died (:class:`GraphError` naming the node, its exit code and the last line of its log), and
+    stops the graph with SIGINT, then SIGKILL after a timeout, returning every exit code.
+
+:class:`Probe`
+    an rclpy node of the launching process on the graph's domain (own context, no signal handlers, spun by
+    an EventsExecutor in a background thread): collects messages, waits for them with deadlines, publishes
+    (e.g. a latched ``force_command``).
+
+:func:`run_dig`
+    one dig end to end: bag_recorder, simulator (and ik_solver) at once, then, once the recorder reports
+    (``recorder_status``) a matched publisher on every simulator stream, the run's trigger
+    (trajectory_generator, and for the force condition a latched ``force_command`` from the probe); waits for ``run_status`` ``complete``, then for the recorder
+    to have written every message the simulator published, then stops the graph. Returns a
+    :class:`DigRun`. Parameters are written to a YAML params file (typed: floats stay floats).
+"""
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import defaultdict
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+DISCOVERY_RANGE = "LOCALHOST"
+#: Domain ids leased (0 is everybody's default; 101 is the highest safe id with default ports).
+DOMAIN_IDS = range(1, 102)
+LOCK_DIR_NAME = "excavator_ros_domains"
+POLL_S = 0.05
+NODE_EXECUTABLES = ("simulator", "trajectory_generator", "ik_solver", "bag_recorder")
+
+
+class GraphError(RuntimeError):
+    """The graph failed: a node died, or a condition was not met before its deadline (one line)."""
+
+
+# ------------------------------------------------------------------------------------ domain lease
+class DomainLease:
+    """An exclusive ROS_DOMAIN_ID for this process until :meth:`release` (or process exit)."""
+
+    def __init__(self, lock_dir: Path | None = None) -> None:
+        lock_dir = lock_dir or Path(tempfile.gettempdir()) / LOCK_DIR_NAME
+        lock_dir.mkdir(parents=True, exist_ok=True)
+        ids = list(DOMAIN_IDS)
+        start = os.getpid() % len(ids)          # spread concurrent launchers over the range
+        for domain_id in ids[start:] + ids[:start]:
+            handle = open(lock_dir / f"{domain_id}.lock", "a+")
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                continue
+            self.domain_id, self._handle = domain_id, handle
+            return
+        raise GraphError(f"ROS_DOMAIN_ID: all of {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} are leased "
+                         f"(lock files in {lock_dir})")
+
+    def release(self) -> None:
+        if self._handle is not None:
+            fcntl.flock(self._handle, fcntl.LOCK_UN)
+            self._handle.close()
+            self._handle = None
+
+
+# ------------------------------------------------------------------------------------------ graph
+@dataclass
+class NodeProcess:
+    """One started node."""
+
+    name: str
+    executable: str
+    popen: subprocess.Popen
+    log_path: Path
+
+    def last_log_line(self) -> str:
+        try:
+            lines = [ln for ln in self.log_path.read_text(errors="replace").splitlines() if ln.strip()]
+        except OSError:
+            return ""
+        return lines[-1].strip() if lines else ""
+
+
+class ProcessGraph:
+    """Node processes on one leased ROS domain (see module doc). Use as a context manager."""
+
+    def __init__(self, log_dir: str | Path, namespace: str = "") -> None:
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.namespace = namespace
+        self.lease = DomainLease()
+        self.domain_id = self.lease.domain_id
+        self.env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_id),
+                        ROS_AUTOMATIC_DISCOVERY_RANGE=DISCOVERY_RANGE, PYTHONUNBUFFERED="1")
+        self.nodes: dict[str, NodeProcess] = {}
+        self.exit_codes: dict[str, int] = {}
+
+    def __enter__(self) -> ProcessGraph:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def command(self, executable: str, name: str, params_file: Path, ros_args: Sequence[str] = ()) -> list[str]:
+        cmd = [sys.executable, "-m", f"excavator_ros.nodes.{executable}", "--ros-args",
+               "--params-file", str(params_file)]
+        if name != executable:
+            cmd += ["-r", f"__node:={name}"]
+        if self.namespace:
+            cmd += ["-r", f"__ns:={self.namespace}"]
+        return cmd + list(ros_args)
+
+    def start(self, executable: str, params: Mapping[str, Any] | None = None, name: str | None = None,
+              ros_args: Sequence[str] = ()) -> NodeProcess:
+        """Start ``excavator_ros.nodes.<executable>`` with ``params`` (written to a params file)."""
+        if executable not in NODE_EXECUTABLES:
+            raise GraphError(f"executable {executable!r}: unknown, expected one of {', '.join(NODE_EXECUTABLES)}")
+        name = name or executable
+        if name in self.nodes:
+            raise GraphError(f"node {name}: already started")
+        params_file = self.log_dir / f"{name}.params.yaml"
+        params_file.write_text(yaml.safe_dump({f"/**/{name}": {"ros__parameters": dict(params or {})}}))
+        log_path = self.log_dir / f"{name}.log"
+        with log_path.open("wb") as log:
+            popen = subprocess.Popen(self.command(executable, name, params_file, ros_args), env=self.env,
+                                     stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        node = NodeProcess(name, executable, popen, log_path)
+        self.nodes[name] = node
+        return node
+
+    def check_alive(self) -> None:
+        """GraphError naming the first node that exited (with its exit code and last log line)."""
+        for node in self.nodes.values():
+            code = node.popen.poll()
+            if code is not None and node.name not in self.exit_codes:
+                self.exit_codes[node.name] = code
+                raise GraphError(f"node {node.name} exited with code {code}: {node.last_log_line()} "
+                                 f"(log: {node.log_path})")
+
+    def wait_until(self, condition: Callable[[], Any], timeout_s: float, what: str) -> Any:
+        """Poll ``condition`` until it returns a truthy value (returned), a node dies, or the deadline."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            value = condition()
+            if value:
+                return value
+            self.check_alive()
+            if time.monotonic() > deadline:
+                raise GraphError(f"timed out after {timeout_s:g} s waiting for {what}")
+            time.sleep(POLL_S)
+
+    def stop(self, timeout_s: float = 15.0) -> dict[str, int]:
+        """SIGINT every running node, SIGKILL those still running after ``timeout_s``; exit codes by name."""
+        running = [n for n in self.nodes.values() if n.popen.poll() is None]
+        for node in running:
+            node.popen.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + timeout_s
+        for node in running:
+            try:
+                node.popen.wait(max(deadline - time.monotonic(), 0.0))
+            except subprocess.TimeoutExpired:
+                node.popen.kill()
+                node.popen.wait()
+        for node in self.nodes.values():
+            self.exit_codes.setdefault(node.name, node.popen.wait())
+        return dict(self.exit_codes)
+
+    def kill(self, name: str) -> int:
+        """SIGKILL one node (crash tests); its exit code."""
+        node = self.nodes[name]
+        node.popen.kill()
+        self.exit_codes[name] = node.popen.wait()
+        return self.exit_codes[name]
+
+    def close(self) -> None:
+        try:
+            self.stop()
+        finally:
+            self.lease.release()
+
+
+# ------------------------------------------------------------------------------------------ probe
+class Probe:
+    """An rclpy node of this process on ``domain_id`` (see module doc). Use as a context manager."""
+
+    def __init__(self, domain_id: int, name: str = "excavator_probe", namespace: str = "") -> None:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+
+        from excavator_ros.nodes.common import make_executor
+
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = DISCOVERY_RANGE
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(name, namespace=namespace or None, context=self.context)
+        self.messages: dict[str, list] = defaultdict(list)
+        self._executor = make_executor(self.context)
+        self._executor.add_node(self.node)
+        self._lock = threading.Lock()
+        self._publishers: dict[str, Any] = {}
+        self._thread = threading.Thread(target=self._spin, name="probe-spin", daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+        try:
+            while self.context.ok():
+                self._executor.spin_once(timeout_sec=0.05)
+        except ExternalShutdownException:
+            pass
+
+    def __enter__(self) -> Probe:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def subscribe(self, topic: str, msg_type: type | None = None, qos=None) -> list:
+        """Collect every message of ``topic`` (default type and QoS from the topic table) into a list."""
+        from excavator_ros.nodes.common import TOPICS
+        spec = TOPICS.get(topic)
+        msg_type = msg_type or spec.msg_class
+        qos = qos or spec.qos
+        store = self.messages[topic]
+        with self._lock:
+            self.node.create_subscription(msg_type, topic, store.append, qos)
+        return store
+
+    def publish(self, topic: str, msg, qos=None) -> None:
+        """Publish ``msg`` on ``topic`` (QoS from the topic table unless given; the publisher is kept, so a
+        latched message stays available to late joiners)."""
+        from excavator_ros.nodes.common import TOPICS
+        with self._lock:
+            if topic not in self._publishers:
+                self._publishers[topic] = self.node.create_publisher(type(msg), topic, qos or TOPICS[topic].qos)
+        self._publishers[topic].publish(msg)
+
+    def status(self, topic: str) -> dict | None:
+        """The last JSON status (run_status / recorder_status) received on ``topic``, parsed."""
+        store = self.messages.get(topic)
+        return json.loads(store[-1].data) if store else None
+
+    def close(self) -> None:
+        self._rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=5.0)
+        self.node.destroy_node()
+
+
+# ------------------------------------------------------------------------------------------ a dig
+@dataclass
+class DigRun:
+    """A finished dig through the graph."""
+
+    bag: Path
+    run_status: dict
+    recorder_status: dict
+    exit_codes: dict[str, int]
+    log_dir: Path
+    domain_id: int
+    extra: dict = field(default_factory=dict)
+
+
+def stream_topics_resolved(namespace: str) -> list[str]:
+    """The simulator's stream topics as the recorder names them (resolved in ``namespace``)."""
+    from excavator_ros.nodes.common import SIMULATOR_STREAMS
+    prefix = namespace.rstrip("/")
+    return [t if t.startswith("/") else f"{prefix}/{t}" for t in SIMULATOR_STREAMS]
+
+
+def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", profile: str = "",
+            duration_s: float = 0.0, path_file: str | Path | None = None, config_file: str | Path | None = None,
+            state_rate_hz: float | None = None, real_time_factor: float = 0.0, force_command=None,
+            metadata: Mapping[str, Any] | None = None, namespace: str = "", timeout_s: float = 120.0,
+            startup_timeout_s: float = 60.0, simulator_params: Mapping[str, Any] | None = None) -> DigRun:
+    """One dig through the node graph into the new bag folder ``bag`` (see module doc).
+
+    ``force_command``: for ``condition="force"``, the trajectory_msgs/JointTrajectory to publish (built
+    with :func:`excavator_ros.nodes.common.force_command_message`). ``metadata`` goes to the bag's
+    custom_data. Raises GraphError (one line) if a node dies or a deadline passes; the graph is stopped
+    and the bag closed in every case.
+    """
+    bag = Path(bag)
+    if bag.exists():
+        raise GraphError(f"bag {bag}: already exists; refusing to overwrite it")
+    if condition == "force" and force_command is None:
+        raise GraphError("condition force: needs a force_command trajectory")
+    config = {"config_file": str(config_file)} if config_file else {}
+    sim = dict(config, condition=condition, real_time_factor=float(real_time_factor), wait_for_subscribers=1,
+               **({"state_rate_hz": float(state_rate_hz)} if state_rate_hz else {}), **(simulator_params or {}))
+    path_params = dict(config, profile=profile or "", duration=float(duration_s or 0.0),
+                       path_file=str(path_file or ""))
+    with ProcessGraph(log_dir, namespace) as graph, Probe(graph.domain_id, namespace=namespace) as probe:
+        probe.subscribe("run_status")
+        probe.subscribe("recorder_status")
+        graph.start("bag_recorder", {"bag_path": str(bag.absolute()), "metadata_json": json.dumps(dict(metadata or {})),
+                                     "use_sim_time": True})
+        graph.start("simulator", sim)
+        if condition == "mixed":
+            graph.start("ik_solver", dict(config, use_sim_time=True))
+        streams = stream_topics_resolved(namespace or "/")
+        graph.wait_until(lambda: _matched(probe.status("recorder_status"), streams), startup_timeout_s,
+                         "the recorder to match every simulator stream")
+        graph.start("trajectory_generator", dict(path_params, use_sim_time=True))
+        if condition == "force":
+            probe.publish("force_command", force_command)
+        status = graph.wait_until(lambda: _finished(probe.status("run_status")), timeout_s,
+                                  "run_status complete")
+        if status["state"] == "error":
+            raise GraphError(f"simulator: {status.get('error', 'run failed')}")
+        graph.wait_until(lambda: _recorded_all(probe.status("recorder_status"), status, namespace or "/"),
+                         startup_timeout_s, "the recorder to write every published message")
+        recorder = probe.status("recorder_status")
+        codes = graph.stop()
+    bad = {name: code for name, code in codes.items() if code != 0}
+    if bad:
+        raise GraphError(f"nodes exited with non-zero codes {bad} (logs in {log_dir})")
+    return DigRun(bag, status, recorder, codes, Path(log_dir), graph.domain_id)
+
+
+def _matched(recorder: dict | None, topics: Sequence[str]) -> bool:
+    """The recorder has matched a publisher on each of ``topics``."""
+    return recorder is not None and all(recorder["matched"].get(t, 0) >= 1 for t in topics)
+
+
+def _finished(status: dict | None) -> dict | None:
+    """run_status once a run completed or the input was rejected."""
+    done = status is not None and (status["state"] == "error" or status["state"] == "complete" and status["run"] >= 1)
+    return status if done else None
+
+
+def _recorded_all(recorder: dict | None, run_status: dict, namespace: str) -> bool:
+    """Every stream message the simulator published is in the bag."""
+    if not recorder:
+        return False
+    published = run_status["published"]
+    resolved = dict(zip(_contract_names(), stream_topics_resolved(namespace)))
+    return all(recorder["counts"].get(resolved[t], 0) >= n for t, n in published.items() if t in resolved)
+
+
+def _contract_names() -> tuple[str, ...]:
+    from excavator_ros.nodes.common import SIMULATOR_STREAMS
+    return SIMULATOR_STREAMS
