@@ -72,9 +72,9 @@ def soak(sim_hours: float, state_rate_hz: float, log_dir: Path) -> dict:
     with ProcessGraph(log_dir) as graph, Probe(graph.domain_id) as probe:
         clock = probe.subscribe("/clock")
         probe.subscribe("run_status")
-        node = graph.start("simulator", {"state_rate_hz": state_rate_hz, "real_time_factor": 0.0,
-                                         "wait_for_subscribers": 1})
-        graph.wait_until(lambda: probe.status("run_status"), RUN_DEADLINE_S, "run_status")
+        node = graph.start("simulator", {"state_rate_hz": state_rate_hz, "real_time_factor": 0.0})
+        graph.wait_until(lambda: probe.status("run_status") and probe.node.count_publishers("/clock"),
+                         RUN_DEADLINE_S, "run_status and a matched /clock")
         while not runs or runs[-1]["sim_time"] < target_s:
             number = len(runs) + 1
             probe.publish("cylinder_trajectory", trajectory)

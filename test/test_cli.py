@@ -15,6 +15,7 @@ import pytest
 import yaml
 
 from excavator_ros.cli.main import build_parser, main
+from excavator_ros.model import pipeline
 from excavator_ros.model.config import default_config_path, load_config
 
 CFG = load_config()
@@ -163,16 +164,30 @@ def test_existing_out_dir_is_refused_and_untouched(command: list[str], tmp_path:
     assert snapshot(out) == before
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write into a read-only folder")
-def test_unwritable_out_parent_is_refused(tmp_path: Path) -> None:
+@pytest.fixture
+def unwritable_parent(tmp_path: Path):
+    """A folder nobody may create entries in: a read-only folder, or /proc for root (who ignores modes)."""
+    if os.geteuid() == 0:
+        yield Path("/proc")
+        return
     parent = tmp_path / "ro"
     parent.mkdir()
     parent.chmod(0o500)
-    try:
-        code, _, err = run_cli("dig", "--duration", "2", "--out", str(parent / "run"))
-    finally:
-        parent.chmod(0o700)
-    assert_one_line_error(code, err, "--out", "not writable")
+    yield parent
+    parent.chmod(0o700)
+
+
+@pytest.mark.parametrize("command", [["dig", "--duration", "2"], ["report", "BAG"], ["study"],
+                                     ["urdf"]])
+def test_unwritable_out_is_one_line(command: list[str], unwritable_parent: Path, tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    if "BAG" in command:
+        from test_report import ARM, write_bag     # a readable bag, so the failure is the output folder
+        write_bag(bag, pipeline.run_dig(ARM, "deep", 1.0, rate_hz=20.0))
+    out = unwritable_parent / "excavator_test_out"
+    code, _, err = run_cli(*(str(bag) if a == "BAG" else a for a in command), "--out", str(out))
+    assert_one_line_error(code, err, "--out", str(out))
+    assert not out.exists()
 
 
 def test_report_of_a_missing_bag(tmp_path: Path) -> None:

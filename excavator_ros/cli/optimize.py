@@ -160,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     (out / "report.md").write_text(report_text(record))
     gains = ", ".join(f"{name} {100.0 * gain:.1f} %" for name, gain in record["improvement"].items())
     print(f"optimum {OBJECTIVES[args.objective]} = {result.optimum.value:.6g} after {result.evaluations} runs; "
-          f"better than {gains}; wrote {out / 'report.md'}")
+          f"improvement over {gains}; wrote {out / 'report.md'}")
     return 0
 
 

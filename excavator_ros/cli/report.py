@@ -35,6 +35,7 @@ from excavator_ros.cli.errors import (  # noqa: E402
     add_config_argument,
     existing_dir,
     load_cli_arm,
+    make_new_dir,
     one_line,
     require_new_dir,
     without_subject,
@@ -305,7 +306,7 @@ def animate_dig(arm: Arm, series: RunSeries, path: Path, frames: int = ANIMATION
 
 def write_report(series: RunSeries, arm: Arm, out_dir: Path) -> dict[str, Any]:
     """Write the whole report of one run into the new folder ``out_dir``; return its summary."""
-    out_dir.mkdir()
+    make_new_dir("--out", out_dir)
     summary = analysis.summarize(series, arm.cfg)
     write_summary(summary, out_dir / SUMMARY_FILE)
     write_timeseries_csv(series, out_dir / TIMESERIES_FILE)

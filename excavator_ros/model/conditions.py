@@ -1,11 +1,12 @@
 """The paper's three simulation conditions (section 2, "Simulation"), each a plain function.
 
 (a) ``force``: cylinder forces and a digging load are applied and the time response is measured: forward
-    dynamics ``pinocchio.aba`` under ``tau = J_c^T F`` (``dynamics.forward_dynamics``: the cylinders' end
-    forces enter as ``fext``, which is ``J_c^T F`` by virtual work) integrated by the classical fixed-step
-    Runge-Kutta 4 method; the integration step is independent of the output rate
-    (each output interval is split into equal steps no longer than ``dt``). Outputs joint and cylinder
-    displacement, velocity and acceleration.
+    dynamics ``pinocchio.aba`` under ``tau = J_c^T F + J_tip^T F_tip + J_p^T W`` (virtual work,
+    ``dynamics.forward_dynamics_sample``) integrated by the classical fixed-step Runge-Kutta 4 method; the
+    integration step is independent of the output rate (each output interval is split into equal steps no
+    longer than ``dt``). Outputs joint and cylinder displacement, velocity and acceleration. The stepper runs
+    on plain Python floats (a scalar ``kinematics.Chain``, ``math``, one ``aba`` call per stage), since an
+    ODE is sequential and numpy's per-call overhead would dominate single samples.
 (b) ``displacement``: a bucket-tip trajectory is prescribed; inverse kinematics (``kinematics.inverse_motion``,
     eqs. 7-12, 16-17) gives joint angles, rates, accelerations, and eqs. (13)-(15) the cylinder displacements,
     rates and accelerations.
@@ -17,10 +18,14 @@ Loads. A load is anything with ``force_xz`` (N, 2) (on the bucket at its tip, ba
 ``payload_mass`` (N,) - a ``TipLoad`` or a ``soil.SoilLoad``. The force condition takes instead a load
 *function* ``load_fn(t, q, qd) -> (tip_force (2,), payload_mass)`` evaluated at every Runge-Kutta stage;
 if it also has ``commit(t, q, qd)`` that is called once per accepted step (``SoilCoupledLoad``: the muck
-pile remembers what has been cut). ``prescribed_load`` turns a time series into such a function.
+pile remembers what has been cut). ``prescribed_load`` turns a time series into such a function. The load
+functions of this module also have the plain-float form ``at(t, chain, qd) -> ((Fx, Fz), payload_mass)``
+(and ``commit_at(t, chain, qd)``) on the stepper's scalar Chain at q and the rates qd (three floats), which
+the stepper uses when present.
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from typing import Callable, Protocol
@@ -81,12 +86,14 @@ class JointMotion:
 
 @dataclass(frozen=True)
 class MixedResult(JointMotion):
-    """The mixed condition: the motion plus loads, torques tau (N, 3), cylinder forces (N, 3) N, chamber
+    """The mixed condition: the motion plus loads, the bucket tip (N, 2) by forward kinematics (eq. 12),
+    torques tau (N, 3), cylinder forces (N, 3) N, chamber
     pressures (N, 3) Pa, pin wrenches {"A","B","C"} -> (N, 6), power per cylinder (N, 3) W (eq. 5), total
     power (N,) W (eq. 6), energy per cylinder (N, 3) J and total energy (N,) J since t[0]."""
 
     tip_force: np.ndarray
     payload_mass: np.ndarray
+    tip_xz: np.ndarray
     tau: np.ndarray
     cylinder_force: np.ndarray
     chamber_pressure: np.ndarray
@@ -106,10 +113,20 @@ class ForceResult(JointMotion):
     payload_mass: np.ndarray
 
 
-def _motion(arm, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> dict[str, np.ndarray]:
-    """JointMotion fields from the joint motion (cylinder quantities by eqs. 13-15)."""
-    return dict(t=t, q=q, qd=qd, qdd=qdd, c=cylinders.lengths(arm, q), cd=cylinders.rates(arm, q, qd),
-                cdd=cylinders.accelerations(arm, q, qd, qdd))
+def _motion(t: np.ndarray, q: np.ndarray, cylinder_map: cylinders.CylinderMap) -> dict[str, np.ndarray]:
+    """JointMotion fields from q and the CylinderMap at q whose chain carries qd, qdd (eqs. 13-15, 20-22)."""
+    chain, shape = cylinder_map.chain, q.shape[:-1]
+    return dict(t=t, q=q, qd=kinematics.stack_columns(chain.joint_rates, shape),
+                qdd=kinematics.stack_columns(chain.joint_accels, shape),
+                c=kinematics.stack_columns(cylinder_map.length, shape),
+                cd=kinematics.stack_columns(cylinder_map.rates(), shape),
+                cdd=kinematics.stack_columns(cylinder_map.accelerations(), shape))
+
+
+def _motion_of(arm, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> dict[str, np.ndarray]:
+    """JointMotion fields from a joint motion (N, 3) arrays."""
+    chain = kinematics.Chain(arm, q).set_motion(qd, qdd)
+    return _motion(t, q, cylinders.CylinderMap(arm, chain))
 
 
 def _times(t) -> np.ndarray:
@@ -127,17 +144,24 @@ def _times(t) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------------- (b) displacement
+def displacement_map(arm, tip_path) -> tuple[JointMotion, cylinders.CylinderMap]:
+    """:func:`displacement` and the CylinderMap it was computed on (its chain carries qd, qdd), which
+    :func:`mixed` can reuse for the same motion."""
+    vel, acc, phid, phidd = tip_path.derivatives()
+    q, chain = kinematics.inverse_motion_chain(arm, tip_path.xz, vel, acc, tip_path.phi, phid, phidd)
+    cylinder_map = cylinders.CylinderMap(arm, chain)
+    motion = JointMotion(**_motion(np.asarray(tip_path.t, dtype=float), q, cylinder_map))
+    cylinders.stroke_check(arm, motion.c)
+    return motion, cylinder_map
+
+
 def displacement(arm, tip_path) -> JointMotion:
     """Condition (b): joint and cylinder motion that make the tip follow ``tip_path`` (a
     ``trajectories.TipPath`` or a ``TipMotion``: anything with t, xz, phi and ``derivatives()``).
 
     ReachError for the first sample out of reach, outside a joint limit or outside a cylinder stroke.
     """
-    vel, acc, phid, phidd = tip_path.derivatives()
-    q, qd, qdd = kinematics.inverse_motion(arm, tip_path.xz, vel, acc, tip_path.phi, phid, phidd)
-    motion = _motion(arm, np.asarray(tip_path.t, dtype=float), q, qd, qdd)
-    cylinders.stroke_check(arm, motion["c"])
-    return JointMotion(**motion)
+    return displacement_map(arm, tip_path)[0]
 
 
 # ------------------------------------------------------------------------------------------ (c) mixed
@@ -153,19 +177,48 @@ def _load_arrays(load: Load | None, n: int) -> tuple[np.ndarray, np.ndarray]:
     return force, mass
 
 
-def mixed(arm, t, c, cd, cdd, load: Load | None = None, backend: str = "vectorized") -> MixedResult:
+#: How far (m) the lengths of a given CylinderMap may be from the c handed to ``mixed`` (round-off only).
+MAP_LENGTH_TOLERANCE_M = 1e-9
+
+
+def _given_map(cylinder_map: cylinders.CylinderMap, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """q, qd, qdd of a CylinderMap handed to ``mixed``; ValueError if its lengths are not ``c``."""
+    chain = cylinder_map.chain
+    if chain.joint_accels is None:
+        raise ValueError("cylinder_map: its chain has no motion (Chain.set_motion with qd and qdd)")
+    shape = c.shape[:-1]
+    lengths = kinematics.stack_columns(cylinder_map.length, shape)
+    if lengths.shape != c.shape or np.max(np.abs(lengths - c), initial=0.0) > MAP_LENGTH_TOLERANCE_M:
+        raise ValueError("cylinder_map: its cylinder lengths are not c (a map of another motion)")
+    return tuple(kinematics.stack_columns(columns, shape) for columns in (chain.theta, chain.joint_rates,
+                                                                            chain.joint_accels))
+
+
+def mixed(arm, t, c, cd, cdd, load: Load | None = None, backend: str = "vectorized",
+          cylinder_map: cylinders.CylinderMap | None = None) -> MixedResult:
     """Condition (c): cylinder extensions c, rates cd, accelerations cdd (N, 3) and a tip load -> cylinder
     forces, pin forces, pressures, power and energy. ``backend``: "vectorized" (Kane, whole trajectory at
-    once) or "pinocchio" (RNEA per sample, the reference). ReachError for a sample outside a stroke."""
+    once) or "pinocchio" (RNEA per sample, the reference). ReachError for a sample outside a stroke.
+
+    ``cylinder_map``: the CylinderMap of the joint motion of these extensions when the caller already has it
+    (``displacement_map``, ``cylinders.solve_lengths``), so the inverse map is not solved again."""
     t = _times(t)
-    q, qd, qdd = cylinders.joints_from_lengths(arm, c, cd, cdd)
+    c = np.asarray(c, dtype=float)
+    if cylinder_map is None:
+        q, cylinder_map = cylinders.solve_lengths(arm, c, cd, cdd)
+        chain = cylinder_map.chain
+        qd, qdd = (kinematics.stack_columns(columns, q.shape[:-1]) for columns in (chain.joint_rates,
+                                                                                 chain.joint_accels))
+    else:
+        q, qd, qdd = _given_map(cylinder_map, c)
     tip_force, payload_mass = _load_arrays(load, t.size)
-    ne = dynamics.inverse_dynamics(arm, q, qd, qdd, tip_force, payload_mass, backend=backend)
+    ne = dynamics.inverse_dynamics_on(arm, cylinder_map, q, qd, qdd, tip_force, payload_mass, backend=backend)
     cd = np.asarray(cd, dtype=float)
     cylinder_power = dynamics.power(ne.cylinder_force, cd)
     cylinder_energy = dynamics.energy(t, cylinder_power)
-    return MixedResult(t=t, q=q, qd=qd, qdd=qdd, c=np.asarray(c, dtype=float), cd=cd,
-                       cdd=np.asarray(cdd, dtype=float), tip_force=tip_force, payload_mass=payload_mass,
+    tip_xz = kinematics.stack_columns(cylinder_map.chain.point(3, kinematics.tip_local(arm)), q.shape[:-1])
+    return MixedResult(t=t, q=q, qd=qd, qdd=qdd, c=c, cd=cd, cdd=np.asarray(cdd, dtype=float),
+                       tip_force=tip_force, payload_mass=payload_mass, tip_xz=tip_xz,
                        tau=ne.tau, cylinder_force=ne.cylinder_force,
                        chamber_pressure=dynamics.chamber_pressures(arm, ne.cylinder_force), pin_force=ne.pin_force,
                        power=cylinder_power, total_power=dynamics.total_power(cylinder_power),
@@ -173,59 +226,173 @@ def mixed(arm, t, c, cd, cdd, load: Load | None = None, backend: str = "vectoriz
 
 
 # ------------------------------------------------------------------------------------------ (a) force
-def _interpolator(t: np.ndarray, values: np.ndarray, name: str) -> Callable[[float], np.ndarray]:
-    """Piecewise-linear interpolation of ``values`` (N, ...) sampled at ``t`` (held beyond the ends)."""
+ScalarForce = Callable[[float], list]
+
+
+def piecewise_linear(t, values, name: str = "values") -> Callable[[float], list]:
+    """Linear interpolation of ``values`` (N, ...) sampled at increasing times ``t`` (N,), held beyond the
+    ends, as a function time -> list of floats (np.interp's rule, evaluated with plain floats)."""
+    t = np.asarray(t, dtype=float)
     values = np.asarray(values, dtype=float)
     if values.shape[0] != t.size:
         raise ValueError(f"{name} has {values.shape[0]} samples: must have {t.size} to match t")
-    flat = values.reshape(t.size, -1)
+    times = t.tolist()
+    rows = values.reshape(t.size, -1).tolist()
+    slopes = [[(b - a) / (t1 - t0) for a, b in zip(r0, r1)]
+              for t0, t1, r0, r1 in zip(times[:-1], times[1:], rows[:-1], rows[1:])]
+    last = len(times) - 1
 
-    def at(time: float) -> np.ndarray:
-        return np.array([np.interp(time, t, column) for column in flat.T]).reshape(values.shape[1:])
+    def at(time: float) -> list:
+        if time >= times[last]:
+            return list(rows[last])
+        if time <= times[0]:
+            return list(rows[0])
+        j = bisect.bisect_right(times, time) - 1
+        if time == times[j]:
+            return list(rows[j])
+        offset = time - times[j]
+        return [slope * offset + value for slope, value in zip(slopes[j], rows[j])]
     return at
 
 
-def prescribed_load(t, load: Load) -> LoadFunction:
+class _ArrayLoad:
+    """The plain-float form (``at``, ``commit_at``) of a user load function ``(t, q, qd) -> (tip, m)``."""
+
+    def __init__(self, load_fn: LoadFunction):
+        self.load_fn = load_fn
+        self._commit = getattr(load_fn, "commit", None)
+
+    def at(self, time: float, chain: kinematics.Chain, qd: list) -> tuple[tuple[float, float], float]:
+        tip, mass = self.load_fn(time, np.array(chain.theta), np.array(qd))
+        tip = np.asarray(tip, dtype=float).reshape(2)
+        return (float(tip[0]), float(tip[1])), float(mass)
+
+    def commit_at(self, time: float, chain: kinematics.Chain, qd: list) -> None:
+        if self._commit is not None:
+            self._commit(time, np.array(chain.theta), np.array(qd))
+
+
+class _ScalarLoadFunction:
+    """A load function whose work is :meth:`at` on a scalar Chain; calling it with arrays builds that Chain."""
+
+    arm: object
+
+    def at(self, time: float, chain: kinematics.Chain, qd: list) -> tuple[tuple[float, float], float]:
+        raise NotImplementedError
+
+    def _chain(self, q) -> kinematics.Chain:
+        return kinematics.Chain(self.arm, np.asarray(q, dtype=float).reshape(3).tolist())
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, float]:
+        tip, mass = self.at(float(t), self._chain(q), np.asarray(qd, dtype=float).reshape(3).tolist())
+        return np.array(tip), mass
+
+
+class PrescribedLoad:
+    """A load time series as a load function for ``force`` (linear interpolation in time, any q, qd)."""
+
+    def __init__(self, t, load: Load):
+        t = _times(t)
+        self._force_at = piecewise_linear(t, load.force_xz, "load.force_xz")
+        self._mass_at = piecewise_linear(t, load.payload_mass, "load.payload_mass")
+
+    def at(self, time: float, chain: kinematics.Chain | None = None, qd: list | None = None
+           ) -> tuple[tuple[float, float], float]:
+        fx, fz = self._force_at(time)
+        return (fx, fz), self._mass_at(time)[0]
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, float]:
+        tip, mass = self.at(float(t))
+        return np.array(tip), mass
+
+
+def prescribed_load(t, load: Load) -> PrescribedLoad:
     """A load function for ``force`` from a load time series (linear interpolation in time)."""
-    t = _times(t)
-    force_at = _interpolator(t, load.force_xz, "load.force_xz")
-    mass_at = _interpolator(t, load.payload_mass, "load.payload_mass")
-    return lambda time, q, qd: (force_at(time), float(mass_at(time)))
+    return PrescribedLoad(t, load)
 
 
-class SoilCoupledLoad:
+class SoilCoupledLoad(_ScalarLoadFunction):
     """Eq. (4) driven by the simulated tip (``soil.SoilState``): a load function for ``force``.
 
-    Stage evaluations (``__call__``) see the committed cut history; ``commit`` adds an accepted state. The
-    first stage of a step is the state just committed, whose load ``commit`` keeps.
+    Stage evaluations (``__call__`` / ``at``) see the committed cut history; ``commit`` adds an accepted
+    state. The first stage of a step is the state just committed, whose load ``commit`` keeps.
     """
 
     def __init__(self, arm, soil_set: str | None = None):
         self.arm = arm
         self.state = SoilState(arm.cfg, soil_set)
-        self._committed: tuple[float, np.ndarray, np.ndarray, tuple[np.ndarray, float]] | None = None
+        self._tip = kinematics.tip_local(arm)
+        self._committed: tuple[float, list, list, tuple[tuple[float, float], float]] | None = None
 
-    def _tip(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        return kinematics.tip_position(self.arm, q), kinematics.tip_velocity(self.arm, q, qd), float(np.sum(q))
+    def _load(self, chain: kinematics.Chain, commit: bool) -> tuple[tuple[float, float], float]:
+        x, z = chain.point(3, self._tip)
+        return self.state.load_at(x, z, chain.angle[3], commit)
 
-    @staticmethod
-    def _as_load(load) -> tuple[np.ndarray, float]:
-        return load.force_xz[0], float(load.payload_mass[0])
-
-    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, float]:
+    def at(self, time: float, chain: kinematics.Chain, qd: list) -> tuple[tuple[float, float], float]:
         if self._committed is not None:
-            time, position, velocity, load = self._committed
-            if time == t and np.array_equal(position, q) and np.array_equal(velocity, qd):
+            when, position, velocity, load = self._committed
+            if when == time and position == chain.theta and velocity == qd:
                 return load
-        return self._as_load(self.state.peek(t, *self._tip(q, qd)))
+        return self._load(chain, commit=False)
+
+    def commit_at(self, time: float, chain: kinematics.Chain, qd: list) -> None:
+        load = self._load(chain, commit=True)
+        self._committed = (time, list(chain.theta), list(qd), load)
 
     def commit(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:
-        load = self._as_load(self.state.step(t, *self._tip(q, qd)))
-        self._committed = (t, np.array(q, dtype=float), np.array(qd, dtype=float), load)
+        self.commit_at(float(t), self._chain(q), np.asarray(qd, dtype=float).reshape(3).tolist())
 
 
-def _no_load(time: float, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, float]:
-    return np.zeros(2), 0.0
+class _NoLoad:
+    def at(self, time: float, chain: kinematics.Chain, qd: list) -> tuple[tuple[float, float], float]:
+        return (0.0, 0.0), 0.0
+
+
+def _scalar_load(load_fn: LoadFunction | None):
+    if load_fn is None:
+        return _NoLoad()
+    return load_fn if hasattr(load_fn, "at") else _ArrayLoad(load_fn)
+
+
+def _scalar_force(cylinder_force, t: np.ndarray) -> ScalarForce:
+    if not callable(cylinder_force):
+        return piecewise_linear(t, cylinder_force, "cylinder_force")
+
+    def at(time: float) -> list:
+        return np.asarray(cylinder_force(time), dtype=float).reshape(3).tolist()
+    return at
+
+
+class _Stepper:
+    """RK4 on plain floats: q, qd lists of 3; one scalar Chain, CylinderMap and ``aba`` per stage."""
+
+    def __init__(self, arm, force_at: ScalarForce, load):
+        self.arm, self.force_at, self.load = arm, force_at, load
+        self.commit_load = getattr(load, "commit_at", None)
+
+    def acceleration(self, time: float, q: list, qd: list) -> list:
+        chain = kinematics.Chain(self.arm, q)
+        tip, payload = self.load.at(time, chain, qd)
+        return dynamics.forward_dynamics_sample(self.arm, cylinders.CylinderMap(self.arm, chain), qd,
+                                                self.force_at(time), tip, payload)
+
+    def step(self, time: float, q: list, qd: list, h: float) -> tuple[list, list]:
+        """One classical Runge-Kutta 4 step of ``q' = qd, qd' = acceleration(t, q, qd)``."""
+        half = 0.5 * h
+        k1v = self.acceleration(time, q, qd)
+        k2q = [v + half * a for v, a in zip(qd, k1v)]
+        k2v = self.acceleration(time + half, [p + half * v for p, v in zip(q, qd)], k2q)
+        k3q = [v + half * a for v, a in zip(qd, k2v)]
+        k3v = self.acceleration(time + half, [p + half * v for p, v in zip(q, k2q)], k3q)
+        k4q = [v + h * a for v, a in zip(qd, k3v)]
+        k4v = self.acceleration(time + h, [p + h * v for p, v in zip(q, k3q)], k4q)
+        sixth = h / 6.0
+        return ([p + sixth * (a + 2.0 * b + 2.0 * c + d) for p, a, b, c, d in zip(q, qd, k2q, k3q, k4q)],
+                [v + sixth * (a + 2.0 * b + 2.0 * c + d) for v, a, b, c, d in zip(qd, k1v, k2v, k3v, k4v)])
+
+    def commit(self, time: float, q: list, qd: list) -> None:
+        if self.commit_load is not None:
+            self.commit_load(time, kinematics.Chain(self.arm, q), qd)
 
 
 def force(arm, t, cylinder_force, q0, qd0, load_fn: LoadFunction | None = None, dt: float | None = None
@@ -235,51 +402,39 @@ def force(arm, t, cylinder_force, q0, qd0, load_fn: LoadFunction | None = None, 
 
     ``cylinder_force``: (N, 3) samples at ``t`` (linearly interpolated between them) or a callable
     ``F(time) -> (3,)``. ``load_fn``: see the module docstring (None: no load). ``dt``: the largest RK4 step
-    (default: the smallest output interval).
+    (default: the smallest output interval). ValueError if the state stops being finite.
     """
     t = _times(t)
-    force_at = cylinder_force if callable(cylinder_force) else _interpolator(t, cylinder_force, "cylinder_force")
-    load_fn = _no_load if load_fn is None else load_fn
-    commit = getattr(load_fn, "commit", None)
+    force_at = _scalar_force(cylinder_force, t)
+    load = _scalar_load(load_fn)
     step_max = float(np.min(np.diff(t))) if dt is None and t.size > 1 else dt
     if t.size > 1 and not (step_max is not None and math.isfinite(step_max) and step_max > 0.0):
         raise ValueError(f"dt = {dt}: must be a finite number of seconds > 0")
+    stepper = _Stepper(arm, force_at, load)
 
-    def acceleration(time: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        tip, payload = load_fn(time, q, qd)
-        return dynamics.forward_dynamics(arm, q, qd, force_at(time), tip, payload)
-
-    q = np.empty((t.size, 3))
-    qd = np.empty((t.size, 3))
-    tip_force = np.empty((t.size, 2))
-    payload_mass = np.empty(t.size)
-    q[0], qd[0] = np.asarray(q0, dtype=float), np.asarray(qd0, dtype=float)
-    if commit:
-        commit(t[0], q[0], qd[0])
-    tip_force[0], payload_mass[0] = load_fn(t[0], q[0], qd[0])
+    times = t.tolist()
+    position = np.asarray(q0, dtype=float).reshape(3).tolist()
+    velocity = np.asarray(qd0, dtype=float).reshape(3).tolist()
+    states = [(position, velocity)]
+    stepper.commit(times[0], position, velocity)
+    loads = [load.at(times[0], kinematics.Chain(arm, position), velocity)]
     for k in range(t.size - 1):
-        steps = max(1, math.ceil((t[k + 1] - t[k]) / step_max - 1e-9))
-        times = np.linspace(t[k], t[k + 1], steps + 1)
-        position, velocity = q[k], qd[k]
-        for start, end in zip(times[:-1], times[1:]):
-            position, velocity = _rk4_step(acceleration, start, position, velocity, end - start)
-            if commit:
-                commit(end, position, velocity)
-        q[k + 1], qd[k + 1] = position, velocity
-        tip_force[k + 1], payload_mass[k + 1] = load_fn(t[k + 1], position, velocity)
+        steps = max(1, math.ceil((times[k + 1] - times[k]) / step_max - 1e-9))
+        edges = np.linspace(times[k], times[k + 1], steps + 1).tolist()
+        for start, end in zip(edges[:-1], edges[1:]):
+            position, velocity = stepper.step(start, position, velocity, end - start)
+            stepper.commit(end, position, velocity)
+        if not all(map(math.isfinite, position + velocity)):
+            raise ValueError(f"force condition: the state at t = {times[k + 1]} s is not finite "
+                             f"(q = {position}, qd = {velocity})")
+        states.append((position, velocity))
+        loads.append(load.at(times[k + 1], kinematics.Chain(arm, position), velocity))
 
-    applied = np.array([force_at(time) for time in t]).reshape(t.size, 3)
+    q = np.array([s[0] for s in states])
+    qd = np.array([s[1] for s in states])
+    tip_force = np.array([tip for tip, _ in loads])
+    payload_mass = np.array([mass for _, mass in loads])
+    applied = np.array([force_at(time) for time in times]).reshape(t.size, 3)
     qdd = dynamics.forward_dynamics(arm, q, qd, applied, tip_force, payload_mass)
-    return ForceResult(**_motion(arm, t, q, qd, qdd), cylinder_force=applied, tip_force=tip_force,
+    return ForceResult(**_motion_of(arm, t, q, qd, qdd), cylinder_force=applied, tip_force=tip_force,
                        payload_mass=payload_mass)
-
-
-def _rk4_step(acceleration: Callable, time: float, q: np.ndarray, qd: np.ndarray, h: float
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """One classical Runge-Kutta 4 step of ``q' = qd, qd' = acceleration(t, q, qd)``."""
-    k1q, k1v = qd, acceleration(time, q, qd)
-    k2q, k2v = qd + 0.5 * h * k1v, acceleration(time + 0.5 * h, q + 0.5 * h * k1q, qd + 0.5 * h * k1v)
-    k3q, k3v = qd + 0.5 * h * k2v, acceleration(time + 0.5 * h, q + 0.5 * h * k2q, qd + 0.5 * h * k2v)
-    k4q, k4v = qd + h * k3v, acceleration(time + h, q + h * k3q, qd + h * k3v)
-    return (q + h / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q),
-            qd + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v))

@@ -37,7 +37,7 @@ import numpy as np
 from .arm import Arm
 from .config import BODY_NAMES
 from .kinematics import (Chain, Column, Pair, ReachError, Solver3, check_finite, check_joint_limits, column_math,
-                         difference, product, stack_columns, stack_matrix, total, wrap_joint)
+                         stack_columns, stack_matrix, wrap_joint, ZERO)
 
 #: A cylinder end: (body index 0 base .. 3 bucket, (x, z) in that body's frame).
 Mount = Tuple[int, Tuple[float, float]]
@@ -49,6 +49,7 @@ class _ArmCylinders:
 
     mounts: Tuple[Tuple[Mount, Mount], ...]
     senses: Tuple[float, float, float]
+    turning: Tuple[Tuple[Tuple[int, bool], ...], ...]      # per cylinder: (joint, turns the ``to`` end?)
 
 
 _PER_ARM: "weakref.WeakKeyDictionary[Arm, _ArmCylinders]" = weakref.WeakKeyDictionary()
@@ -62,9 +63,13 @@ def _per_arm(arm: Arm) -> _ArmCylinders:
     cached = _PER_ARM.get(arm)
     if cached is None:
         mounts = tuple((_mount(s.from_.body, s.from_.xz_m), _mount(s.to.body, s.to.xz_m)) for s in arm.cylinder_specs)
+        # joint j turns body j+1 and the bodies after it: it changes c only if it turns exactly one end
+        turning = tuple(tuple((j, body_to > j) for j in range(3) if (body_from > j) != (body_to > j))
+                        for (body_from, _), (body_to, _) in mounts)
         mid = 0.5 * (arm.joint_lower + arm.joint_upper)
-        rows = CylinderMap(arm, Chain(arm, mid.tolist()), mounts).jacobian_rows()
-        cached = _PER_ARM[arm] = _ArmCylinders(mounts, tuple(float(np.sign(rows[i][i])) for i in range(3)))
+        rows = CylinderMap(arm, Chain(arm, mid.tolist()), _ArmCylinders(mounts, (1.0, 1.0, 1.0), turning)
+                           ).jacobian_rows()
+        cached = _PER_ARM[arm] = _ArmCylinders(mounts, tuple(float(np.sign(rows[i][i])) for i in range(3)), turning)
     return cached
 
 
@@ -73,9 +78,10 @@ class CylinderMap:
     d = P_to - P_from, the lengths c = |d| (eqs. 13-15), the rows of dc/dq (eqs. 20-22) and, from the
     chain's motion (``Chain.set_motion``), the rates and accelerations. Columns as in ``kinematics``."""
 
-    def __init__(self, arm: Arm, chain: Chain, mounts: Optional[Tuple[Tuple[Mount, Mount], ...]] = None):
+    def __init__(self, arm: Arm, chain: Chain, per_arm: Optional[_ArmCylinders] = None):
         self.chain = chain
-        self.mounts = _per_arm(arm).mounts if mounts is None else mounts
+        per_arm = _per_arm(arm) if per_arm is None else per_arm
+        self.mounts, self._turning = per_arm.mounts, per_arm.turning
         self.points: List[Tuple[Pair, Pair]] = []
         self.vector: List[Pair] = []
         self.length: List[Column] = []
@@ -91,15 +97,20 @@ class CylinderMap:
             self.inverse_length.append(1.0 / length)
 
     def jacobian_rows(self) -> List[List[Column]]:
-        """dc_i/dq_j = d . (dP_to/dq_j - dP_from/dq_j) / c (structural zeros where neither end moves)."""
+        """dc_i/dq_j = d . (dP_to/dq_j - dP_from/dq_j) / c. A joint that turns both ends (or neither) leaves
+        c unchanged: ZERO; one that turns one end P about its pin O gives +-(P - O) x d / c (eqs. 20-22;
+        x the planar cross product), + for the ``to`` end."""
         if self._jacobian is None:
             rows = []
-            for ((body_from, local_from), (body_to, local_to)), (p_from, p_to), (dx, dz), inv in zip(
-                    self.mounts, self.points, self.vector, self.inverse_length):
-                j_from = self.chain.point_jacobian(body_from, local_from, p_from)
-                j_to = self.chain.point_jacobian(body_to, local_to, p_to)
-                rows.append([product(total(product(dx, difference(t[0], f[0])), product(dz, difference(t[1], f[1]))),
-                                     inv) for f, t in zip(j_from, j_to)])
+            origin = self.chain.origin
+            for turning, (p_from, p_to), (dx, dz), inv in zip(self._turning, self.points, self.vector,
+                                                              self.inverse_length):
+                row: List[Column] = [ZERO, ZERO, ZERO]
+                for j, turns_to in turning:
+                    (px, pz), (ox, oz) = (p_to if turns_to else p_from), origin[j + 1]
+                    moment = ((px - ox) * dz - (pz - oz) * dx) * inv
+                    row[j] = moment if turns_to else -moment
+                rows.append(row)
             self._jacobian = rows
         return self._jacobian
 
@@ -108,12 +119,12 @@ class CylinderMap:
         out = []
         for (body_from, local_from), (body_to, local_to) in self.mounts:
             (fx, fz), (tx, tz) = of(body_from, local_from), of(body_to, local_to)
-            out.append((difference(tx, fx), difference(tz, fz)))
+            out.append((tx - fx, tz - fz))
         return out
 
     def rates(self) -> List[Column]:
         """cd = d . dd / c with dd = d(d)/dt (= J_c qd)."""
-        return [product(total(product(dx, vx), product(dz, vz)), inv)
+        return [(dx * vx + dz * vz) * inv
                 for (dx, dz), (vx, vz), inv in zip(self.vector, self._relative(self.chain.point_velocity),
                                                     self.inverse_length)]
 
@@ -123,9 +134,8 @@ class CylinderMap:
         for (dx, dz), (vx, vz), (ax, az), inv in zip(self.vector, self._relative(self.chain.point_velocity),
                                                      self._relative(self.chain.point_acceleration),
                                                      self.inverse_length):
-            along = product(total(product(dx, vx), product(dz, vz)), inv)            # d . dd / c
-            curvature = total(product(vx, vx), product(vz, vz), product(dx, ax), product(dz, az))
-            out.append(product(difference(curvature, product(along, along)), inv))
+            along = (dx * vx + dz * vz) * inv                                 # d . dd / c
+            out.append((vx * vx + vz * vz + dx * ax + dz * az - along * along) * inv)
         return out
 
 
@@ -227,8 +237,9 @@ def _solve_joint(arm: Arm, i: int, chain: Chain, c_i: Column, sense: float) -> T
     cosine = (r * r + d * d - c_i * c_i) / (2.0 * d * r)
     angle = column_math(cosine)
     clipped = np.clip(cosine, -1.0, 1.0) if angle is np else min(max(cosine, -1.0), 1.0)
-    theta = difference(geometry.arctan2(uz, ux) + sense * angle.arccos(clipped) - math.atan2(local[1], local[0]),
-                       chain.angle[i])
+    theta = geometry.arctan2(uz, ux) + sense * angle.arccos(clipped) - math.atan2(local[1], local[0])
+    if i:
+        theta = theta - chain.angle[i]
     return theta, cosine
 
 
@@ -267,7 +278,7 @@ def solve_lengths(arm: Arm, c: np.ndarray, cd: Optional[np.ndarray] = None, cdd:
             chain.set_motion(qd)
             beta = cylinders.accelerations()
             cdd = np.broadcast_to(np.asarray(cdd, dtype=np.float64), q.shape)
-            qdd = jacobian.solve([difference(cdd[..., k], beta[k]) for k in range(3)])
+            qdd = jacobian.solve([cdd[..., k] - beta[k] for k in range(3)])
         chain.set_motion(qd, qdd)
     return q, cylinders
 

@@ -84,15 +84,65 @@ def _planar_wrench(force_xz: np.ndarray, lever_xz: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------------------- cylinders
+def _cylinder_map(arm, q) -> cylinders.CylinderMap:
+    return cylinders.CylinderMap(arm, kinematics.Chain(arm, np.asarray(q, dtype=float)))
+
+
+def _columns(a) -> list:
+    return [a[..., k] for k in range(a.shape[-1])]
+
+
+def cylinder_forces_on(cylinder_map: cylinders.CylinderMap, tau) -> list:
+    """Cylinder force columns ``F`` with ``J_c^T F = tau`` (3 columns ``tau``) on a CylinderMap."""
+    return kinematics.Solver3(kinematics.transpose(cylinder_map.jacobian_rows())).solve(tau)
+
+
 def cylinder_forces(arm, q, tau) -> np.ndarray:
     """Cylinder forces ``F`` (..., 3) with ``J_c(q)^T F = tau`` (ideal cylinders)."""
-    jac_t = np.swapaxes(cylinders.jacobian(arm, q), -1, -2)
-    return np.linalg.solve(jac_t, np.asarray(tau, dtype=float)[..., None])[..., 0]
+    tau = np.asarray(tau, dtype=float)
+    cylinder_map = _cylinder_map(arm, q)
+    shape = np.broadcast_shapes(cylinder_map.chain.shape, tau.shape[:-1])
+    return kinematics.stack_columns(cylinder_forces_on(cylinder_map, _columns(tau)), shape)
 
 
 def joint_torques(arm, q, cylinder_force) -> np.ndarray:
     """Generalised torques ``tau = J_c(q)^T F`` (..., 3) of the cylinder forces."""
-    return np.einsum("...ij,...i->...j", cylinders.jacobian(arm, q), np.asarray(cylinder_force, dtype=float))
+    force = np.asarray(cylinder_force, dtype=float)
+    cylinder_map = _cylinder_map(arm, q)
+    shape = np.broadcast_shapes(cylinder_map.chain.shape, force.shape[:-1])
+    tau = kinematics.matrix_vector(kinematics.transpose(cylinder_map.jacobian_rows()), _columns(force))
+    return kinematics.stack_columns(tau, shape)
+
+
+def _crossing_columns(arm, cylinder_map: cylinders.CylinderMap, force) -> list:
+    """Per joint, [fx, fz, my] columns of the wrench on the joint's child subtree from the cylinders crossing
+    its cut (base_link axes, moment about the joint's pin); ``force``: 3 cylinder force columns."""
+    chain = cylinder_map.chain
+    out = [[kinematics.ZERO] * 3 for _ in range(3)]
+    for push, ((body_from, _), (body_to, _)), (p_from, p_to), (dx, dz), inverse in zip(
+            force, cylinder_map.mounts, cylinder_map.points, cylinder_map.vector, cylinder_map.inverse_length):
+        along = push * inverse
+        fx, fz = along * dx, along * dz              # on the ``to`` body; the ``from`` body gets -f
+        for joint in range(3):                       # subtree of joint j = bodies j+1.. (base = 0)
+            inside = [(point, sign) for body, point, sign in ((body_from, p_from, -1.0), (body_to, p_to, 1.0))
+                      if body > joint]
+            if len(inside) != 1:
+                continue
+            (px, pz), sign = inside[0]
+            ox, oz = chain.origin[joint + 1]
+            wrench = out[joint]
+            moment = (pz - oz) * fx - (px - ox) * fz
+            for k, value in enumerate((fx, fz, moment)):
+                wrench[k] = wrench[k] + value if sign > 0 else wrench[k] - value
+    return out
+
+
+def _wrench_array(columns, shape) -> np.ndarray:
+    """[fx, fz, my] columns -> (..., 6) wrench [fx, 0, fz, 0, my, 0]."""
+    out = np.zeros(tuple(shape) + (6,))
+    for k, column in zip((0, 2, 4), columns):
+        out[..., k] = 0.0 if column is kinematics.ZERO else column
+    return out
 
 
 def crossing_cylinder_wrenches(arm, q, cylinder_force) -> np.ndarray:
@@ -100,20 +150,26 @@ def crossing_cylinder_wrenches(arm, q, cylinder_force) -> np.ndarray:
     base_link axes, moment about the joint's pin."""
     q = np.asarray(q, dtype=float).reshape(-1, 3)
     force = np.asarray(cylinder_force, dtype=float).reshape(-1, 3)
-    pins = kinematics.joint_origins(arm, q)
-    mounts = cylinders.mount_points(arm, q)
-    out = np.zeros((q.shape[0], 3, 6))
-    for k, (name, spec) in enumerate(zip(arm.cylinder_names, arm.cylinder_specs)):
-        p_from, p_to = (np.asarray(p, dtype=float).reshape(-1, 2) for p in mounts[name])
-        axis = p_to - p_from
-        push = force[:, k, None] * axis / np.linalg.norm(axis, axis=-1, keepdims=True)
-        ends = ((BODY_NAMES.index(spec.from_.body), p_from, -push), (BODY_NAMES.index(spec.to.body), p_to, push))
-        for joint in range(3):                       # subtree of joint j = bodies j+1.. (base = 0)
-            inside = [(point, f) for body, point, f in ends if body > joint]
-            if len(inside) == 1:
-                point, f = inside[0]
-                out[:, joint] += _planar_wrench(f, point - pins[:, joint])
-    return out
+    columns = _crossing_columns(arm, _cylinder_map(arm, q), _columns(force))
+    return np.stack([_wrench_array(c, (q.shape[0],)) for c in columns], axis=1)
+
+
+def generalized_forces(arm, cylinder_map: cylinders.CylinderMap, cylinder_force, tip_force, payload_mass) -> list:
+    """Generalised forces (3 columns) of the cylinder forces, the tip force (Fx, Fz) and the payload weight,
+    by virtual work: ``J_c^T F + J_tip^T F_tip + J_payload^T [0, -m_p g]`` (columns or plain floats); a force
+    F at a bucket point P gives (P - O_j) x F about every pin O_j."""
+    chain = cylinder_map.chain
+    rows = cylinder_map.jacobian_rows()
+    tip_x, tip_z = chain.point(3, kinematics.tip_local(arm))
+    centroid_x, _ = chain.point(3, arm.cfg.bucket.payload_centroid_xz_m)
+    fx, fz = tip_force
+    weight = -arm.cfg.gravity_m_s2 * payload_mass
+    tau = []
+    for j in range(3):
+        ox, oz = chain.origin[j + 1]
+        tau.append((tip_x - ox) * fz - (tip_z - oz) * fx + (centroid_x - ox) * weight + rows[0][j] * cylinder_force[0]
+                   + rows[1][j] * cylinder_force[1] + rows[2][j] * cylinder_force[2])
+    return tau
 
 
 # ------------------------------------------------------------------------------------ external loads
@@ -122,30 +178,20 @@ def _xyz(xz) -> np.ndarray:
     return np.array([xz[0], 0.0, xz[1]], dtype=float)
 
 
-def _point_loads(arm, tip_force, payload_mass: float, cylinder_force) -> list[tuple[int, np.ndarray, np.ndarray]]:
-    """(body 1..3, point in the body frame, force in base_link axes) of every external point force: tip
-    force, payload weight and, when given, both ends of every cylinder (an end on the base acts on the
-    ground and is left out). Uses ``arm.data.oMi``."""
-    loads = [(3, arm.model.frames[arm.tip_frame_id].placement.translation, _xyz(tip_force)),
-             (3, _xyz(arm.cfg.bucket.payload_centroid_xz_m), _xyz((0.0, -payload_mass * arm.cfg.gravity_m_s2)))]
-    if cylinder_force is not None:
-        for spec, push in zip(arm.cylinder_specs, cylinder_force):
-            ends = [(BODY_NAMES.index(mount.body), _xyz(mount.xz_m)) for mount in (spec.from_, spec.to)]
-            world = [point if body == 0 else arm.data.oMi[arm.joint_ids[body - 1]].act(point)
-                     for body, point in ends]
-            along = push * (world[1] - world[0]) / np.linalg.norm(world[1] - world[0])
-            loads += [(body, point, force) for (body, point), force in zip(ends, (-along, along)) if body]
-    return loads
+def _point_loads(arm, tip_force, payload_mass: float) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """(body 3, point in the bucket frame, force in base_link axes) of the tip force and the payload weight."""
+    return [(3, arm.model.frames[arm.tip_frame_id].placement.translation, _xyz(tip_force)),
+            (3, _xyz(arm.cfg.bucket.payload_centroid_xz_m), _xyz((0.0, -payload_mass * arm.cfg.gravity_m_s2)))]
 
 
-def external_forces(arm, tip_force=None, payload_mass: float = 0.0, cylinder_force=None
-                    ) -> pinocchio.StdVec_Force:
-    """Pinocchio ``fext`` for one sample (see ``_point_loads``), each joint's entry in its local frame about
-    its origin. Uses ``arm.data.oMi``: call ``pinocchio.forwardKinematics`` at ``q`` first."""
+def external_forces(arm, tip_force=None, payload_mass: float = 0.0) -> pinocchio.StdVec_Force:
+    """Pinocchio ``fext`` for one sample (tip force and payload weight on the bucket), each joint's entry in
+    its local frame about its origin. Uses ``arm.data.oMi``: call ``pinocchio.forwardKinematics`` at ``q``
+    first."""
     fext = pinocchio.StdVec_Force()
     for _ in range(arm.model.njoints):
         fext.append(pinocchio.Force.Zero())
-    loads = _point_loads(arm, np.zeros(2) if tip_force is None else tip_force, payload_mass, cylinder_force)
+    loads = _point_loads(arm, np.zeros(2) if tip_force is None else tip_force, payload_mass)
     for body in (1, 2, 3):
         on_body = [(point, force) for b, point, force in loads if b == body]
         if not on_body:
@@ -159,8 +205,8 @@ def external_forces(arm, tip_force=None, payload_mass: float = 0.0, cylinder_for
 
 
 # --------------------------------------------------------------------------------- inverse dynamics
-def _inverse_pinocchio(arm, q, qd, qdd, tip_force, payload_mass) -> tuple[np.ndarray, np.ndarray]:
-    """Torques (N, 3) and transmitted wrenches (N, 3, 6) (base_link axes, about each pin) by RNEA."""
+def _inverse_pinocchio(arm, cylinder_map, q, qd, qdd, tip_force, payload_mass) -> tuple[np.ndarray, list]:
+    """Torques (N, 3) and transmitted wrenches (3 pins, each (N, 6), base_link axes, about each pin) by RNEA."""
     model, data = arm.model, arm.data
     n = q.shape[0]
     tau = np.empty((n, 3))
@@ -173,23 +219,41 @@ def _inverse_pinocchio(arm, q, qd, qdd, tip_force, payload_mass) -> tuple[np.nda
             rotation = data.oMi[jid].rotation
             transmitted[k, j, :3] = rotation @ data.f[jid].linear
             transmitted[k, j, 3:] = rotation @ data.f[jid].angular
-    return tau, transmitted
+    return tau, [transmitted[:, j] for j in range(3)]
 
 
-def _inverse_vectorized(arm, q, qd, qdd, tip_force, payload_mass) -> tuple[np.ndarray, np.ndarray]:
-    """Torques (N, 3) and transmitted wrenches (N, 3, 6) from Kane's equations and the planar eq. (3)."""
+def _inverse_vectorized(arm, cylinder_map, q, qd, qdd, tip_force, payload_mass) -> tuple[np.ndarray, list]:
+    """Torques (N, 3) and transmitted wrenches (3 pins, each (N, 6)) from Kane's equations and the planar
+    eq. (3), summed from the bucket down: f_C = m3 (a3 - g) - F_tip - m_p g, f_B = f_C + m2 (a2 - g), ..."""
     params = kane.KaneParameters.from_arm(arm)
-    tau, com_acc = kane.inverse_dynamics_with_accelerations(params, q, qd, qdd, tip_force, payload_mass)
-    gravity = np.array([0.0, -params.gravity])
-    masses = np.asarray(params.masses)
-    body_force = masses[:, None] * (com_acc - gravity)                      # m_k (a_k - g), (N, 3, 2)
-    body_force[:, 2] -= tip_force + payload_mass[:, None] * gravity         # loads on the bucket
-    subtree = np.cumsum(body_force[:, ::-1], axis=1)[:, ::-1]               # f_A, f_B, f_C
-    transmitted = np.zeros(q.shape[:1] + (3, 6))
-    transmitted[..., 0] = subtree[..., 0]
-    transmitted[..., 2] = subtree[..., 1]
-    transmitted[..., 4] = -tau                                              # joint axis is -y
+    values = kane.torques_and_accelerations(params, cylinder_map.chain.joint_trig, _columns(qd), _columns(qdd),
+                                            (tip_force[:, 0], tip_force[:, 1], payload_mass))
+    tau = kinematics.stack_columns(values[:3], q.shape[:1])
+    g = params.gravity
+    fx, fz = 0.0, 0.0
+    transmitted = [None, None, None]
+    for body in (2, 1, 0):                           # m_k (a_k - g) of the subtree, bucket first
+        mass = params.masses[body]
+        bx, bz = mass * values[3 + 2 * body], mass * (values[4 + 2 * body] + g)
+        if body == 2:                                # loads on the bucket
+            bx, bz = bx - tip_force[:, 0], bz - (tip_force[:, 1] - payload_mass * g)
+        fx, fz = bx + fx, bz + fz
+        transmitted[body] = _wrench_array((fx, fz, -tau[:, body]), q.shape[:1])   # joint axis is -y
     return tau, transmitted
+
+
+def inverse_dynamics_on(arm, cylinder_map: cylinders.CylinderMap, q, qd, qdd, tip_force, payload_mass,
+                        backend: str = "vectorized") -> NEResult:
+    """:func:`inverse_dynamics` of an (N, 3) batch with (N, 2) tip forces and (N,) payloads, on the
+    CylinderMap of q the caller already holds (``conditions.mixed``), so nothing of q is recomputed."""
+    _check_backend(backend)
+    solve = _inverse_vectorized if backend == "vectorized" else _inverse_pinocchio
+    tau, transmitted = solve(arm, cylinder_map, q, qd, qdd, tip_force, payload_mass)
+    n = q.shape[0]
+    force = cylinder_forces_on(cylinder_map, _columns(tau))
+    crossing = _crossing_columns(arm, cylinder_map, force)
+    pins = {name: transmitted[k] - _wrench_array(crossing[k], (n,)) for k, name in enumerate(PIN_NAMES)}
+    return NEResult(tau=tau, cylinder_force=kinematics.stack_columns(force, (n,)), pin_force=pins)
 
 
 def inverse_dynamics(arm, q, qd, qdd, tip_force=None, payload_mass=None, backend: str = "vectorized"
@@ -200,23 +264,29 @@ def inverse_dynamics(arm, q, qd, qdd, tip_force=None, payload_mass=None, backend
     shape, (q, qd, qdd) = _batch(q, qd, qdd)
     tip, payload = _loads(q.shape[0], np.reshape(tip_force, (-1, 2)) if tip_force is not None else None,
                           np.reshape(payload_mass, -1) if payload_mass is not None else None)
-    solve = _inverse_vectorized if backend == "vectorized" else _inverse_pinocchio
-    tau, transmitted = solve(arm, q, qd, qdd, tip, payload)
-    force = cylinder_forces(arm, q, tau)
-    pins = transmitted - crossing_cylinder_wrenches(arm, q, force)
-    return NEResult(tau=tau.reshape(shape + (3,)), cylinder_force=force.reshape(shape + (3,)),
-                    pin_force={name: pins[:, k].reshape(shape + (6,)) for k, name in enumerate(PIN_NAMES)})
+    result = inverse_dynamics_on(arm, _cylinder_map(arm, q), q, qd, qdd, tip, payload, backend)
+    return NEResult(tau=result.tau.reshape(shape + (3,)), cylinder_force=result.cylinder_force.reshape(shape + (3,)),
+                    pin_force={name: pin.reshape(shape + (6,)) for name, pin in result.pin_force.items()})
 
 
 # --------------------------------------------------------------------------------- forward dynamics
+def forward_dynamics_sample(arm, cylinder_map: cylinders.CylinderMap, qd, cylinder_force, tip_force,
+                            payload_mass: float) -> list:
+    """Joint accelerations (3 floats) of one sample given as plain floats (the force condition's time
+    stepper): ``pinocchio.aba`` under :func:`generalized_forces`. ``cylinder_map`` is on a scalar Chain at q
+    (``kinematics.Chain(arm, q_floats)``); ``qd``, ``cylinder_force``, ``tip_force`` are float sequences."""
+    tau = generalized_forces(arm, cylinder_map, cylinder_force, tip_force, payload_mass)
+    q = cylinder_map.chain.theta
+    return pinocchio.aba(arm.model, arm.data, np.array(q), np.array(qd), np.array(tau)).tolist()
+
+
 def forward_dynamics(arm, q, qd, cylinder_force, tip_force=None, payload_mass=None, backend: str = "pinocchio"
                      ) -> np.ndarray:
     """Joint accelerations (..., 3) under cylinder forces ``F`` (``tau = J_c^T F``) and the loads.
 
-    ``backend="pinocchio"`` (default, fastest for the single samples of a time-stepper) runs
-    ``pinocchio.aba`` per sample with the cylinders' pairs of end forces in ``fext`` (whose generalised force
-    is ``J_c^T F`` by virtual work, without evaluating ``J_c``); ``"vectorized"`` solves Kane's
-    ``M qdd = J_c^T F - h`` for the whole batch.
+    ``backend="pinocchio"`` (default) runs ``pinocchio.aba`` per sample under the generalised forces of the
+    cylinders, the tip force and the payload weight (:func:`generalized_forces`, by virtual work, evaluated
+    for the whole batch at once); ``"vectorized"`` solves Kane's ``M qdd = J_c^T F - h`` for the whole batch.
     """
     _check_backend(backend)
     shape, (q, qd, cylinder_force) = _batch(q, qd, cylinder_force)
@@ -226,13 +296,12 @@ def forward_dynamics(arm, q, qd, cylinder_force, tip_force=None, payload_mass=No
         tau = joint_torques(arm, q, cylinder_force)
         qdd = kane.forward_dynamics(kane.KaneParameters.from_arm(arm), q, qd, tau, tip, payload)
         return qdd.reshape(shape + (3,))
+    tau = kinematics.stack_columns(generalized_forces(arm, _cylinder_map(arm, q), _columns(cylinder_force),
+                                                      (tip[:, 0], tip[:, 1]), payload), q.shape[:1])
     model, data = arm.model, arm.data
     qdd = np.empty_like(q)
-    no_torque = np.zeros(3)
     for k in range(q.shape[0]):
-        pinocchio.forwardKinematics(model, data, q[k])
-        fext = external_forces(arm, tip[k], float(payload[k]), cylinder_force[k])
-        qdd[k] = pinocchio.aba(model, data, q[k], qd[k], no_torque, fext)
+        qdd[k] = pinocchio.aba(model, data, q[k], qd[k], tau[k])
     return qdd.reshape(shape + (3,))
 
 

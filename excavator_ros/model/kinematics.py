@@ -102,43 +102,47 @@ def column_math(value: Column):
     return _ScalarMath if type(value) is float else np
 
 
-def is_zero(value: Column) -> bool:
-    """True for a structural zero (the plain float 0.0)."""
-    return type(value) is float and value == 0.0
+class _Zero:
+    """A column that is zero by structure (dP/dq_j of a point that joint j does not move, the velocity of a
+    fixed point): arithmetic with it is free, so the same formulas serve arrays and plain floats without
+    computing products known to vanish. numpy defers to it (``__array_ufunc__ = None``)."""
+
+    __slots__ = ()
+    __array_ufunc__ = None
+
+    def __add__(self, other):
+        return other
+
+    __radd__ = __add__
+
+    def __sub__(self, other):
+        return -other
+
+    def __rsub__(self, other):
+        return other
+
+    def __mul__(self, other):
+        return self
+
+    __rmul__ = __mul__
+    __truediv__ = __mul__
+
+    def __neg__(self):
+        return self
+
+    def __repr__(self) -> str:
+        return "ZERO"
 
 
-def product(a: Column, b: Column) -> Column:
-    """a * b, without array work when either factor is a structural zero or the plain float 1.0."""
-    if is_zero(a) or is_zero(b):
-        return 0.0
-    if type(a) is float and a == 1.0:
-        return b
-    if type(b) is float and b == 1.0:
-        return a
-    return a * b
-
-
-def total(*terms: Column) -> Column:
-    """The sum of columns, skipping structural zeros."""
-    out: Column = 0.0
-    for term in terms:
-        if not is_zero(term):
-            out = term if is_zero(out) else out + term
-    return out
-
-
-def difference(a: Column, b: Column) -> Column:
-    """a - b, skipping structural zeros."""
-    if is_zero(b):
-        return a
-    return -b if is_zero(a) else a - b
+#: The structural zero column.
+ZERO = _Zero()
 
 
 def stack_columns(columns: Sequence[Column], shape: Tuple[int, ...]) -> np.ndarray:
-    """Columns -> one array ``shape + (len(columns),)`` (plain floats broadcast)."""
+    """Columns -> one array ``shape + (len(columns),)`` (plain floats and ZERO broadcast)."""
     out = np.empty(tuple(shape) + (len(columns),))
     for k, column in enumerate(columns):
-        out[..., k] = column
+        out[..., k] = 0.0 if column is ZERO else column
     return out
 
 
@@ -147,7 +151,7 @@ def stack_matrix(rows: Matrix3, shape: Tuple[int, ...]) -> np.ndarray:
     out = np.empty(tuple(shape) + (len(rows), len(rows[0])))
     for i, row in enumerate(rows):
         for j, column in enumerate(row):
-            out[..., i, j] = column
+            out[..., i, j] = 0.0 if column is ZERO else column
     return out
 
 
@@ -156,32 +160,27 @@ def transpose(rows: Matrix3) -> List[List[Column]]:
     return [list(column) for column in zip(*rows)]
 
 
+def matrix_vector(rows: Matrix3, x: Sequence[Column]) -> List[Column]:
+    """M x for a 3x3 matrix of columns."""
+    return [row[0] * x[0] + row[1] * x[1] + row[2] * x[2] for row in rows]
+
+
 class Solver3:
     """``M x = r`` for a 3x3 matrix of columns (one matrix per sample) by the adjugate (Cramer's rule):
-    factored once, solved for any number of right-hand sides; structural zeros of M cost nothing."""
+    factored once, solved for any number of right-hand sides; ZERO entries of M cost nothing."""
 
     def __init__(self, rows: Matrix3):
         (a, b, c), (d, e, f), (g, h, i) = rows
-
-        def minor(p: Column, q: Column, r: Column, s: Column) -> Column:
-            return difference(product(p, q), product(r, s))
-
-        cofactors = ((minor(e, i, f, h), minor(f, g, d, i), minor(d, h, e, g)),
-                     (minor(c, h, b, i), minor(a, i, c, g), minor(b, g, a, h)),
-                     (minor(b, f, c, e), minor(c, d, a, f), minor(a, e, b, d)))
-        determinant = total(product(a, cofactors[0][0]), product(b, cofactors[0][1]), product(c, cofactors[0][2]))
+        cofactors = ((e * i - f * h, f * g - d * i, d * h - e * g),
+                     (c * h - b * i, a * i - c * g, b * g - a * h),
+                     (b * f - c * e, c * d - a * f, a * e - b * d))
         self.adjugate = transpose(cofactors)
-        self.inverse_determinant = 1.0 / determinant
+        self.inverse_determinant = 1.0 / (a * cofactors[0][0] + b * cofactors[0][1] + c * cofactors[0][2])
 
     def solve(self, rhs: Sequence[Column]) -> List[Column]:
         """x (3 columns) with M x = rhs."""
-        return [product(total(*(product(m, r) for m, r in zip(row, rhs))), self.inverse_determinant)
+        return [(row[0] * rhs[0] + row[1] * rhs[1] + row[2] * rhs[2]) * self.inverse_determinant
                 for row in self.adjugate]
-
-
-def matrix_vector(rows: Matrix3, x: Sequence[Column]) -> List[Column]:
-    """M x for a matrix of columns."""
-    return [total(*(product(m, v) for m, v in zip(row, x))) for row in rows]
 
 
 # ------------------------------------------------------------------------------------ the chain at q
@@ -203,7 +202,7 @@ class Chain:
 
     def __init__(self, arm: Arm, q: Optional[Union[np.ndarray, Sequence[float]]] = None):
         self.arm = arm
-        self.lengths = tuple(float(v) for v in arm.lengths)
+        self.lengths: Tuple[float, float, float] = tuple(arm.lengths.tolist())
         self.math = np
         self.shape: Tuple[int, ...] = ()
         self.theta: List[Column] = []
@@ -211,8 +210,8 @@ class Chain:
         self.joint_sin: List[Column] = []
         self.angle: List[Column] = [0.0]             # per body: base 0, then phi1, phi2, phi3
         self.cos: List[Column] = [1.0]
-        self.sin: List[Column] = [0.0]
-        ax, az = (float(v) for v in arm.boom_foot)
+        self.sin: List[Column] = [ZERO]
+        ax, az = arm.boom_foot.tolist()
         self.origin: List[Pair] = [(0.0, 0.0), (ax, az)]
         self.joint_rates: Optional[List[Column]] = None
         self.joint_accels: Optional[List[Column]] = None
@@ -221,8 +220,9 @@ class Chain:
         self.origin_velocity: Optional[List[Pair]] = None
         self.origin_acceleration: Optional[List[Pair]] = None
         if q is not None:
-            for k in range(3):
-                self.add_link(q[..., k] if isinstance(q, np.ndarray) else q[k])
+            columns = [q[..., k] for k in range(3)] if isinstance(q, np.ndarray) else q
+            for theta in columns:
+                self.add_link(theta)
 
     # ------------------------------------------------------------------ construction
     def add_link(self, theta: Column) -> None:
@@ -255,26 +255,27 @@ class Chain:
         return (*self.joint_cos, *self.joint_sin)
 
     def set_motion(self, qd, qdd=None) -> "Chain":
-        """Set joint rates qd and accelerations qdd (arrays (..., 3) or three plain floats; qdd None: zero,
-        the velocity-product terms alone); returns the chain."""
+        """Set joint rates qd and accelerations qdd (arrays (..., 3) or three columns; qdd None: zero, the
+        velocity-product terms alone); returns the chain."""
         rates = [qd[..., k] for k in range(3)] if isinstance(qd, np.ndarray) else list(qd)
-        accels = ([0.0] * 3 if qdd is None else
+        accels = ([ZERO] * 3 if qdd is None else
                   [qdd[..., k] for k in range(3)] if isinstance(qdd, np.ndarray) else list(qdd))
         self.joint_rates, self.joint_accels = rates, accels
-        self.rate, self.accel = [0.0], [0.0]
-        velocity, acceleration = [(0.0, 0.0), (0.0, 0.0)], [(0.0, 0.0), (0.0, 0.0)]
-        for k in range(3):
-            self.rate.append(total(self.rate[k], rates[k]))
-            self.accel.append(total(self.accel[k], accels[k]))
+        w1 = rates[0]
+        w2 = w1 + rates[1]
+        a1 = accels[0]
+        a2 = a1 + accels[1]
+        self.rate = [ZERO, w1, w2, w2 + rates[2]]
+        self.accel = [ZERO, a1, a2, a2 + accels[2]]
+        velocity, acceleration = [(ZERO, ZERO), (ZERO, ZERO)], [(ZERO, ZERO), (ZERO, ZERO)]
         for body in (1, 2):                          # pin of body + 1 = origin + l e(phi) (eqs. 16-17)
             w, alpha = self.rate[body], self.accel[body]
             length = self.lengths[body - 1]
             ex, ez = length * self.cos[body], length * self.sin[body]
             (vx, vz), (ax, az) = velocity[body], acceleration[body]
-            w2 = product(w, w)
-            velocity.append((difference(vx, product(w, ez)), total(vz, product(w, ex))))
-            acceleration.append((difference(difference(ax, product(alpha, ez)), product(w2, ex)),
-                                 difference(total(az, product(alpha, ex)), product(w2, ez))))
+            w2 = w * w
+            velocity.append((vx - w * ez, vz + w * ex))
+            acceleration.append((ax - alpha * ez - w2 * ex, az + alpha * ex - w2 * ez))
         self.origin_velocity, self.origin_acceleration = velocity, acceleration
         return self
 
@@ -298,23 +299,22 @@ class Chain:
     def point_velocity(self, body: int, local) -> Pair:
         """d(x, z)/dt of a body point (eq. 16): the origin's velocity + phid_body perp(R p)."""
         if body == 0:
-            return 0.0, 0.0
+            return ZERO, ZERO
         (vx, vz), (rx, rz), w = self.origin_velocity[body], self._lever(body, local), self.rate[body]
-        return difference(vx, product(w, rz)), total(vz, product(w, rx))
+        return vx - w * rz, vz + w * rx
 
     def point_acceleration(self, body: int, local) -> Pair:
         """d2(x, z)/dt2 of a body point (eq. 17): the origin's + phidd perp(R p) - phid^2 R p."""
         if body == 0:
-            return 0.0, 0.0
+            return ZERO, ZERO
         (ax, az), (rx, rz) = self.origin_acceleration[body], self._lever(body, local)
         w, alpha = self.rate[body], self.accel[body]
-        w2 = product(w, w)
-        return (difference(difference(ax, product(alpha, rz)), product(w2, rx)),
-                difference(total(az, product(alpha, rx)), product(w2, rz)))
+        w2 = w * w
+        return ax - alpha * rz - w2 * rx, az + alpha * rx - w2 * rz
 
     def point_jacobian(self, body: int, local, point: Optional[Pair] = None) -> List[Pair]:
         """d(x, z)/dq_j of a body point for j = 0, 1, 2 (eq. 19): perp(P - O_j) for the joints before the
-        body, structural zeros after it. ``point``: P if already known."""
+        body, ZERO after it. ``point``: P if already known."""
         px, pz = self.point(body, local) if point is None else point
         columns: List[Pair] = []
         for j in range(3):
@@ -322,13 +322,8 @@ class Chain:
                 ox, oz = self.origin[j + 1]
                 columns.append((oz - pz, px - ox))
             else:
-                columns.append((0.0, 0.0))
+                columns.append((ZERO, ZERO))
         return columns
-
-    def generalized_force(self, body: int, local, force: Pair) -> List[Column]:
-        """Generalised forces (3 columns) of a force (Fx, Fz) acting at a body point: J_P^T F (virtual work)."""
-        fx, fz = force
-        return [total(product(jx, fx), product(jz, fz)) for jx, jz in self.point_jacobian(body, local)]
 
 
 def tip_local(arm: Arm) -> Tuple[float, float]:

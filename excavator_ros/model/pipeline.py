@@ -111,21 +111,25 @@ def dig_path(cfg: ExcavatorConfig, profile: str = "medium", duration: float | No
     return tip_path if rate_hz is None else tip_path.resample(rate_hz)
 
 
-def _result(arm: Arm, mixed: conditions.MixedResult, load: soil.SoilLoad, tip_xz: np.ndarray,
-            commanded: TipPath | None, profile: str, condition: str, drift_m: float | None = None) -> DigResult:
-    """A DigResult from the mixed condition, the soil load it used and the achieved tip."""
+def _commanded_at(commanded: TipPath, t: np.ndarray) -> np.ndarray:
+    """The commanded tip at the times t: its own samples when t are its times, else its spline (clamped)."""
+    if np.array_equal(t, commanded.t):
+        return commanded.xz
+    return trajectories.spline(commanded.t, commanded.xz)(np.clip(t, commanded.t[0], commanded.t[-1]))
+
+
+def _result(arm: Arm, mixed: conditions.MixedResult, load: soil.SoilLoad, commanded: TipPath | None,
+            profile: str, condition: str, drift_m: float | None = None) -> DigResult:
+    """A DigResult from the mixed condition and the soil load it used."""
     weight = np.zeros_like(load.force_xz)
     weight[:, 1] = -arm.cfg.gravity_m_s2 * load.payload_mass
-    tip_commanded = None
-    if commanded is not None:
-        tip_commanded = trajectories.spline(commanded.t, commanded.xz)(
-            np.clip(mixed.t, commanded.t[0], commanded.t[-1]))
+    tip_commanded = None if commanded is None else _commanded_at(commanded, mixed.t)
     duration = commanded.duration if commanded is not None else float(mixed.t[-1] - mixed.t[0])
     return DigResult(
         cfg=arm.cfg, profile=profile, condition=condition, duration_s=duration,
         t=mixed.t, q=mixed.q, qd=mixed.qd, qdd=mixed.qdd, c=mixed.c, cd=mixed.cd, cdd=mixed.cdd, tau=mixed.tau,
         cylinder_force=mixed.cylinder_force, chamber_pressure=mixed.chamber_pressure, pin_force=mixed.pin_force,
-        tip_xz=tip_xz, tip_commanded_xz=tip_commanded, commanded=commanded,
+        tip_xz=mixed.tip_xz, tip_commanded_xz=tip_commanded, commanded=commanded,
         digging_force_xz=load.force_xz, bucket_load_xz=load.force_xz + weight,
         cut_volume=load.cut_volume, payload_mass=load.payload_mass,
         power=mixed.power, total_power=mixed.total_power, cylinder_energy=mixed.cylinder_energy,
@@ -139,11 +143,13 @@ def mixed_from_cylinders(arm: Arm, t, c, cd, cdd, *, commanded: TipPath | None =
 
     ``commanded``: the commanded tip path, if known (for the tip error). ReachError outside a stroke.
     """
-    q, qd = cylinders.joints_from_lengths(arm, c, cd)[:2]
-    tip_xz = kinematics.tip_position(arm, q)
-    load = soil.resistance(arm.cfg, t, tip_xz, kinematics.tip_velocity(arm, q, qd), q.sum(axis=-1))
-    mixed = conditions.mixed(arm, t, c, cd, cdd, load)
-    return _result(arm, mixed, load, tip_xz, commanded, profile, condition)
+    q, cylinder_map = cylinders.solve_lengths(arm, c, cd, cdd)
+    chain, shape = cylinder_map.chain, q.shape[:-1]
+    tip = kinematics.tip_local(arm)
+    load = soil.resistance(arm.cfg, t, kinematics.stack_columns(chain.point(3, tip), shape),
+                           kinematics.stack_columns(chain.point_velocity(3, tip), shape), chain.angle[3])
+    mixed = conditions.mixed(arm, t, c, cd, cdd, load, cylinder_map=cylinder_map)
+    return _result(arm, mixed, load, commanded, profile, condition)
 
 
 def run_dig(cfg_or_arm: ExcavatorConfig | Arm, profile: str = "medium", duration: float | None = None,
@@ -160,10 +166,10 @@ def run_dig(cfg_or_arm: ExcavatorConfig | Arm, profile: str = "medium", duration
         raise ValueError(f"condition = {condition!r}: unknown: choose one of {', '.join(CONDITIONS)}")
     arm = _arm(cfg_or_arm)
     commanded = dig_path(arm.cfg, profile, duration, path, rate_hz)
-    motion = conditions.displacement(arm, commanded)
+    motion, cylinder_map = conditions.displacement_map(arm, commanded)
     load = soil.resistance(arm.cfg, commanded.t, commanded.xz, commanded.derivatives().vel, commanded.phi)
-    mixed = conditions.mixed(arm, motion.t, motion.c, motion.cd, motion.cdd, load)
-    result = _result(arm, mixed, load, kinematics.tip_position(arm, mixed.q), commanded, commanded.name, "mixed")
+    mixed = conditions.mixed(arm, motion.t, motion.c, motion.cd, motion.cdd, load, cylinder_map=cylinder_map)
+    result = _result(arm, mixed, load, commanded, commanded.name, "mixed")
     return result if condition == "mixed" else _run_force(arm, result)
 
 

@@ -38,11 +38,13 @@ about 1 MN; config ``soil.sets.table2_kilo`` reads the table in kilo-units.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from excavator_ros.model.trajectories import cut_area, depth_beneath_face
+from excavator_ros.model.trajectories import FaceFrame, cut_area, depth_beneath_face
 
 
 @dataclass(frozen=True)
@@ -70,11 +72,10 @@ class SoilLoad:
     filling: np.ndarray
 
 
-@dataclass(frozen=True)
-class _History:
+class _History(NamedTuple):
     """What eq. (4) remembers between samples: the last sample and the cumulative quantities."""
 
-    xz: np.ndarray              # (2,) last tip point
+    xz: tuple[float, float]     # last tip point
     depth: float                # its depth beneath the face
     area: float                 # signed cut area so far (trajectories.cut_area)
     cut_volume: float           # V_s so far (never decreasing)
@@ -95,8 +96,9 @@ def _accumulate(cfg, tip_xz: np.ndarray, history: _History | None
     following ``history`` (None: the first sample starts the path, nothing cut yet)."""
     depth = depth_beneath_face(cfg, tip_xz)
     if history is None:
-        history = _History(xz=tip_xz[0], depth=float(depth[0]), area=0.0, cut_volume=0.0, horizontal_travel=0.0)
-    points = np.concatenate((history.xz[None, :], tip_xz), axis=0)
+        history = _History(xz=tuple(tip_xz[0].tolist()), depth=float(depth[0]), area=0.0, cut_volume=0.0,
+                           horizontal_travel=0.0)
+    points = np.concatenate((np.array(history.xz)[None, :], tip_xz), axis=0)
     depths = np.concatenate(([history.depth], depth))
     area = history.area + cut_area(cfg, points)[1:]
     touches = (depths[1:] > 0.0) | (depths[:-1] > 0.0)
@@ -105,13 +107,20 @@ def _accumulate(cfg, tip_xz: np.ndarray, history: _History | None
     return depth, area, volume, travel
 
 
+def _terms(cfg, soil, depth, volume, travel):
+    """The cutting, friction and filling terms of eq. (4) (each times k_p) from the depth h, the cut volume
+    V_s and the horizontal travel: columns (arrays, or plain floats for one sample)."""
+    width = cfg.bucket.width_m
+    cutting = soil.k_p * soil.k_s_Pa * width * depth
+    contact = soil.k_p * soil.mu * soil.N_N
+    friction = (contact if depth > 0.0 else 0.0) if isinstance(depth, float) else np.where(depth > 0.0, contact, 0.0)
+    filling = soil.k_p * soil.epsilon_N_m3 * (1.0 + volume / cfg.bucket.capacity_m3) * width * depth * travel
+    return cutting, friction, filling
+
+
 def _eq4(cfg, soil, t, tip_vel, phi, depth, volume, travel) -> SoilLoad:
     """Eq. (4), its direction and the payload, from the per-sample state (all arrays of shape (N,))."""
-    width = cfg.bucket.width_m
-    inside = depth > 0.0
-    cutting = soil.k_p * soil.k_s_Pa * width * depth
-    friction = np.where(inside, soil.k_p * soil.mu * soil.N_N, 0.0)
-    filling = soil.k_p * soil.epsilon_N_m3 * (1.0 + volume / cfg.bucket.capacity_m3) * width * depth * travel
+    cutting, friction, filling = _terms(cfg, soil, depth, volume, travel)
     resistance = cutting + friction + filling
     bottom = np.asarray(phi, dtype=float) + cfg.bucket.bottom_angle_rad
     speed = np.hypot(tip_vel[:, 0], tip_vel[:, 1])
@@ -154,19 +163,50 @@ class SoilState:
 
     ``peek`` evaluates a candidate sample without remembering it (Runge-Kutta stages); ``step`` evaluates
     and commits it. A path fed sample by sample through ``step`` gives exactly ``resistance`` of the path.
+    ``load_at`` is the plain-float fast path of both (force and payload only, no arrays).
     """
 
     def __init__(self, cfg, soil_set: str | None = None):
         self.cfg = cfg
         self.soil = _soil_set(cfg, soil_set)
+        self.face = FaceFrame.from_config(cfg)
         self.history: _History | None = None
+
+    def _advance(self, x: float, z: float) -> _History:
+        """The history after the tip point (x, z): the trapezoid strip of cut area, V_s = b max(area), the
+        horizontal travel while touching the pile (the one-sample form of ``_accumulate``)."""
+        s, d = self.face.coordinates(x, z)
+        depth = self.face.depth(z, d)
+        last = self.history
+        if last is None:
+            return _History(xz=(x, z), depth=depth, area=0.0, cut_volume=0.0, horizontal_travel=0.0)
+        s_last, _ = self.face.coordinates(*last.xz)
+        area = last.area + 0.5 * (depth + last.depth) * (s - s_last)
+        touches = depth > 0.0 or last.depth > 0.0
+        travel = last.horizontal_travel + (abs(x - last.xz[0]) if touches else 0.0)
+        volume = max(last.cut_volume, self.cfg.bucket.width_m * area)
+        return _History(xz=(x, z), depth=depth, area=area, cut_volume=volume, horizontal_travel=travel)
+
+    def load_at(self, x: float, z: float, phi: float, commit: bool = False) -> tuple[tuple[float, float], float]:
+        """((Fx, Fz) on the bucket at the tip, payload mass) at the tip point (x, z) with bucket angle phi,
+        plain floats; ``commit`` makes the sample part of the history."""
+        state = self._advance(x, z)
+        if commit:
+            self.history = state
+        resistance = sum(_terms(self.cfg, self.soil, state.depth, state.cut_volume, state.horizontal_travel))
+        bottom = phi + self.cfg.bucket.bottom_angle_rad
+        force = (-resistance * math.cos(bottom), -resistance * math.sin(bottom))
+        return force, self.cfg.material.density_kg_m3 * state.cut_volume
 
     def _evaluate(self, t: float, tip_xz, tip_vel, phi) -> tuple[SoilLoad, _History]:
         t_a, xz_a, vel_a, phi_a = _as_samples(t, tip_xz, tip_vel, phi)
-        depth, area, volume, travel = _accumulate(self.cfg, xz_a, self.history)
-        load = _eq4(self.cfg, self.soil, t_a, vel_a, phi_a, depth, volume, travel)
-        return load, _History(xz=xz_a[-1].copy(), depth=float(depth[-1]), area=float(area[-1]),
-                              cut_volume=float(volume[-1]), horizontal_travel=float(travel[-1]))
+        if t_a.shape[0] != 1:
+            raise ValueError(f"t has {t_a.shape[0]} samples: peek and step take one sample (resistance: a path)")
+        x, z = xz_a[0].tolist()
+        state = self._advance(x, z)
+        load = _eq4(self.cfg, self.soil, t_a, vel_a, phi_a, np.array([state.depth]), np.array([state.cut_volume]),
+                    np.array([state.horizontal_travel]))
+        return load, state
 
     def peek(self, t: float, tip_xz, tip_vel, phi) -> SoilLoad:
         """Eq. (4) at one sample (arrays of length 1) as if it followed the committed history."""

@@ -76,11 +76,40 @@ def face_to_xz(cfg, s: np.ndarray, d: np.ndarray) -> np.ndarray:
     return toe + np.asarray(s, dtype=float)[..., None] * u + np.asarray(d, dtype=float)[..., None] * n
 
 
+@dataclass(frozen=True)
+class FaceFrame:
+    """The muck-pile face as plain floats: toe, along-face unit vector u, inward normal n, bench top z; its
+    formulas take columns (arrays, or plain floats for the force condition's time stepper)."""
+
+    toe_x: float
+    toe_z: float
+    u: tuple[float, float]
+    n: tuple[float, float]
+    top_z: float
+
+    @classmethod
+    def from_config(cls, cfg) -> "FaceFrame":
+        toe, u, n = face_axes(cfg)
+        return cls(float(toe[0]), float(toe[1]), (float(u[0]), float(u[1])), (float(n[0]), float(n[1])),
+                   float(toe[1]) + cfg.muck_pile.bench_height_m)
+
+    def coordinates(self, x, z):
+        """Face coordinates (s along the face, d inward) of base_link (x, z)."""
+        rx, rz = x - self.toe_x, z - self.toe_z
+        return rx * self.u[0] + rz * self.u[1], rx * self.n[0] + rz * self.n[1]
+
+    def depth(self, z, d):
+        """Depth beneath the face of a point at height z and inward coordinate d; 0 outside the pile (behind
+        the face, above the ground at the toe and below the bench top is inside)."""
+        if isinstance(d, float):
+            return d if d > 0.0 and self.toe_z <= z <= self.top_z else 0.0
+        return np.where((d > 0.0) & (z >= self.toe_z) & (z <= self.top_z), d, 0.0)
+
+
 def xz_to_face(cfg, xz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """base_link ``[x, z]`` (..., 2) -> face coordinates ``(s, d)``, each of shape (...)."""
-    toe, u, n = face_axes(cfg)
-    rel = np.asarray(xz, dtype=float) - toe
-    return rel @ u, rel @ n
+    xz = np.asarray(xz, dtype=float)
+    return FaceFrame.from_config(cfg).coordinates(xz[..., 0], xz[..., 1])
 
 
 def depth_beneath_face(cfg, xz: np.ndarray) -> np.ndarray:
@@ -88,11 +117,9 @@ def depth_beneath_face(cfg, xz: np.ndarray) -> np.ndarray:
 
     Inside the pile means: behind the face (``d > 0``), above the ground at the toe and below the bench top.
     """
-    _, d = xz_to_face(cfg, xz)
-    z = np.asarray(xz, dtype=float)[..., 1]
-    toe_z = cfg.muck_pile.toe_xz_m[1]
-    inside = (d > 0.0) & (z >= toe_z) & (z <= toe_z + cfg.muck_pile.bench_height_m)
-    return np.where(inside, d, 0.0)
+    xz = np.asarray(xz, dtype=float)
+    face = FaceFrame.from_config(cfg)
+    return face.depth(xz[..., 1], face.coordinates(xz[..., 0], xz[..., 1])[1])
 
 
 def cut_area(cfg, xz: np.ndarray) -> np.ndarray:
@@ -101,8 +128,10 @@ def cut_area(cfg, xz: np.ndarray) -> np.ndarray:
     Trapezoid rule of ``depth ds`` along the samples (``ds`` along the face), so a path that runs back along
     the face takes area away again; ``cut_area * bucket width`` is the cut volume V_s of eq. (4).
     """
-    s, _ = xz_to_face(cfg, xz)
-    depth = depth_beneath_face(cfg, xz)
+    xz = np.asarray(xz, dtype=float)
+    face = FaceFrame.from_config(cfg)
+    s, d = face.coordinates(xz[..., 0], xz[..., 1])
+    depth = face.depth(xz[..., 1], d)
     strips = 0.5 * (depth[1:] + depth[:-1]) * np.diff(s)
     return np.concatenate(([0.0], np.cumsum(strips)))
 

@@ -30,8 +30,9 @@ starts a new one.
 
 Pacing and flow control. ``real_time_factor`` 1.0 paces samples by the wall clock (2.0: twice as fast);
 0.0 streams as fast as the subscribers take it. In both, all publishers are reliable + keep_all, and every
-``inflight_window`` samples the simulator waits for every matched subscriber to acknowledge
-(``wait_for_all_acked``), so a slow recorder slows the stream instead of losing samples. With
+``inflight_window`` samples (and at the end of a run) the simulator waits until every matched subscriber
+has acknowledged every state message (``wait_for_all_acked``; /clock excepted, see ``_wait_acked``), so a
+slow recorder slows the stream instead of losing samples, and at most one window is in flight. With
 ``wait_for_subscribers`` N > 0 a run starts streaming only once every state topic has N matched
 subscribers (``run_status`` error after ``subscriber_timeout_s``).
 
@@ -83,6 +84,8 @@ NODE_NAME = "simulator"
 DEFAULTS = node_defaults(NODE_NAME)
 CONDITION_INPUTS = {"mixed": "cylinder_trajectory", "force": "force_command"}
 PIN_TOPICS = {"A": "pin_forces/a", "B": "pin_forces/b", "C": "pin_forces/c"}
+#: Topics whose acknowledgements bound the in-flight window (see Simulator._wait_acked).
+ACKED_STREAMS = tuple(t for t in SIMULATOR_STREAMS if t != "/clock")
 PARAMS = (
     Param("config_file", DEFAULTS["config_file"], "excavator.yaml to use; empty: the installed one."),
     Param("urdf_file", DEFAULTS["urdf_file"], "URDF file of the rigid bodies; empty: generated from the config."),
@@ -306,16 +309,29 @@ class Simulator(Node):
                 self._status["sim_time"] = stream.t[i]
             self._next_time = stream.t[i] + 1.0 / self.p["state_rate_hz"]
             if (i + 1) % window == 0 or i + 1 == stream.size:
-                self._wait_acked()
+                self._wait_acked(stop)
         else:
             self._update(state="complete")
             self.get_logger().info(f"run {self._status['run']} complete: {stream.size} samples streamed in "
                                    f"{time.monotonic() - wall_start:.2f} s wall")
 
-    def _wait_acked(self) -> None:
+    def _wait_acked(self, stop: threading.Event) -> None:
+        """Block until every matched subscriber acknowledged everything published on the state topics.
+
+        /clock is left out: every use_sim_time node reads it best effort (rclpy's TimeSource), and with
+        such readers Fast DDS's wait_for_all_acked takes a full heartbeat period (~3 s measured) every
+        time. Its reliable readers (the recorder) are paced by the acknowledgements of the other topics.
+        """
         timeout = Duration(seconds=self.p["ack_timeout_s"])
-        for topic, pub in self.streams.items():
-            if pub.get_subscription_count() and not pub.wait_for_all_acked(timeout):
+        for topic in ACKED_STREAMS:
+            if stop.is_set():
+                return
+            pub = self.streams[topic]
+            t0 = time.monotonic()
+            self.get_logger().info(f"DEBUG start {topic}")
+            ok = pub.wait_for_all_acked(timeout)
+            self.get_logger().info(f"DEBUG {topic} {ok} {time.monotonic()-t0:.3f}")
+            if pub.get_subscription_count() and not ok:
                 self.get_logger().warning(f"{topic}: subscribers did not acknowledge within "
                                           f"{self.p['ack_timeout_s']} s")
 

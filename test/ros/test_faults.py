@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from excavator_ros.cli.graph import Probe, ProcessGraph
+from excavator_ros.cli.graph import Probe, ProcessGraph, stream_topics_resolved
 from excavator_ros.io import bags
 from excavator_ros.model import conditions, trajectories
 from excavator_ros.model.config import CYLINDER_NAMES, load_config
@@ -65,8 +65,10 @@ def test_sigkilled_recorder_leaves_a_repairable_bag(tmp_path: Path) -> None:
         clock = probe.subscribe("/clock")
         graph.start("bag_recorder", {"bag_path": str(bag), "use_sim_time": True})
         graph.wait_until(lambda: recorder_status, DEADLINE_S, "recorder_status")
-        graph.start("simulator", {"state_rate_hz": STATE_RATE_HZ, "real_time_factor": 1.0,
-                                  "wait_for_subscribers": 2})
+        graph.start("simulator", {"state_rate_hz": STATE_RATE_HZ, "real_time_factor": 1.0})
+        streams = stream_topics_resolved("/")
+        graph.wait_until(lambda: all(probe.status("recorder_status")["matched"].get(t, 0) for t in streams),
+                         DEADLINE_S, "the recorder to match every simulator stream")
         probe.publish("cylinder_trajectory", cylinder_trajectory(duration))
         graph.wait_until(lambda: last_clock_s(clock) >= duration / 2, DEADLINE_S, "half of the run")
         killed_at = last_clock_s(clock)
