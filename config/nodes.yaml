@@ -19,7 +19,7 @@
     real_time_factor: 1.0        # 1.0: paced by the wall clock; 0.0: as fast as the subscribers take it
     wait_for_subscribers: 0      # stream a run only when every state topic has this many subscribers
     subscriber_timeout_s: 30.0   # give up (run_status error) when they have not matched by then
-    inflight_window: 50          # samples published between waits for every subscriber's acknowledgement
+    inflight_window: 0           # >0: every N samples wait for all acknowledgements (slow: Fast DDS acks on its heartbeat)
     ack_timeout_s: 10.0          # longest wait for acknowledgements before a warning
 
 /**/trajectory_generator:

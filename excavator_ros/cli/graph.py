@@ -19,9 +19,9 @@ Used by ``excavator dig`` / ``study`` and by the process-level tests (test/ros/)
 :func:`run_dig`
     one dig end to end: bag_recorder, simulator (and ik_solver) at once, then, once the recorder reports
     (``recorder_status``) a matched publisher on every simulator stream, the run's trigger
-    (trajectory_generator, and for the force condition a latched ``force_command`` from the probe); waits for ``run_status`` ``complete``, then for the recorder
-    to have written every message the simulator published, then stops the graph. Returns a
-    :class:`DigRun`. Parameters are written to a YAML params file (typed: floats stay floats).
+    (trajectory_generator, and for the force condition a latched ``force_command`` from the probe); waits
+    for ``run_status`` ``complete``, then for the recorder to have written every message the simulator
+    published and the run's latched inputs, then stops the graph. Returns a :class:`DigRun`. Parameters are written to a YAML params file (typed: floats stay floats).
 """
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ import threading
 import time
 from collections import defaultdict
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -277,7 +277,6 @@ class DigRun:
     exit_codes: dict[str, int]
     log_dir: Path
     domain_id: int
-    extra: dict = field(default_factory=dict)
 
 
 def stream_topics_resolved(namespace: str) -> list[str]:
@@ -312,8 +311,8 @@ def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", p
     with ProcessGraph(log_dir, namespace) as graph, Probe(graph.domain_id, namespace=namespace) as probe:
         probe.subscribe("run_status")
         probe.subscribe("recorder_status")
-        graph.start("bag_recorder", {"bag_path": str(bag.absolute()), "metadata_json": json.dumps(dict(metadata or {})),
-                                     "use_sim_time": True})
+        graph.start("bag_recorder", {"bag_path": str(bag.absolute()), "use_sim_time": True,
+                                     "metadata_json": json.dumps(dict(metadata or {}))})
         graph.start("simulator", sim)
         if condition == "mixed":
             graph.start("ik_solver", dict(config, use_sim_time=True))
@@ -327,7 +326,8 @@ def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", p
                                   "run_status complete")
         if status["state"] == "error":
             raise GraphError(f"simulator: {status.get('error', 'run failed')}")
-        graph.wait_until(lambda: _recorded_all(probe.status("recorder_status"), status, namespace or "/"),
+        inputs = ["bucket_tip_path", "force_command" if condition == "force" else "cylinder_trajectory"]
+        graph.wait_until(lambda: _recorded_all(probe.status("recorder_status"), status, namespace or "/", inputs),
                          startup_timeout_s, "the recorder to write every published message")
         recorder = probe.status("recorder_status")
         codes = graph.stop()
@@ -348,15 +348,13 @@ def _finished(status: dict | None) -> dict | None:
     return status if done else None
 
 
-def _recorded_all(recorder: dict | None, run_status: dict, namespace: str) -> bool:
-    """Every stream message the simulator published is in the bag."""
+def _recorded_all(recorder: dict | None, run_status: dict, namespace: str, inputs: Sequence[str]) -> bool:
+    """Every stream message the simulator published, and the latched ``inputs`` of the run, are in the bag."""
     if not recorder:
         return False
-    published = run_status["published"]
-    resolved = dict(zip(_contract_names(), stream_topics_resolved(namespace)))
-    return all(recorder["counts"].get(resolved[t], 0) >= n for t, n in published.items() if t in resolved)
-
-
-def _contract_names() -> tuple[str, ...]:
+    counts = recorder["counts"]
     from excavator_ros.nodes.common import SIMULATOR_STREAMS
-    return SIMULATOR_STREAMS
+    resolved = dict(zip(SIMULATOR_STREAMS, stream_topics_resolved(namespace)))
+    prefix = namespace.rstrip("/")
+    return all(counts.get(resolved[t], 0) >= n for t, n in run_status["published"].items() if t in resolved) \
+        and all(counts.get(f"{prefix}/{t}", 0) >= 1 for t in inputs)

@@ -11,7 +11,7 @@
     eqs. 7-12, 16-17) gives joint angles, rates, accelerations, and eqs. (13)-(15) the cylinder displacements,
     rates and accelerations.
 (c) ``mixed``: cylinder extensions and the resistive force are prescribed; ``cylinders.joints_from_lengths``
-    gives the joint motion, inverse dynamics (``dynamics.inverse_dynamics``, vectorised Kane by default,
+    gives the joint motion, inverse dynamics (``dynamics.inverse_dynamics``, vectorised Newton-Euler by default,
     Pinocchio RNEA as reference) the cylinder forces and pin forces, and eqs. (5)-(6) the power and energy.
 
 Loads. A load is anything with ``force_xz`` (N, 2) (on the bucket at its tip, base_link) and
@@ -197,7 +197,7 @@ def _given_map(cylinder_map: cylinders.CylinderMap, c: np.ndarray) -> tuple[np.n
 def mixed(arm, t, c, cd, cdd, load: Load | None = None, backend: str = "vectorized",
           cylinder_map: cylinders.CylinderMap | None = None) -> MixedResult:
     """Condition (c): cylinder extensions c, rates cd, accelerations cdd (N, 3) and a tip load -> cylinder
-    forces, pin forces, pressures, power and energy. ``backend``: "vectorized" (Kane, whole trajectory at
+    forces, pin forces, pressures, power and energy. ``backend``: "vectorized" (Newton-Euler, whole trajectory at
     once) or "pinocchio" (RNEA per sample, the reference). ReachError for a sample outside a stroke.
 
     ``cylinder_map``: the CylinderMap of the joint motion of these extensions when the caller already has it
@@ -212,7 +212,7 @@ def mixed(arm, t, c, cd, cdd, load: Load | None = None, backend: str = "vectoriz
     else:
         q, qd, qdd = _given_map(cylinder_map, c)
     tip_force, payload_mass = _load_arrays(load, t.size)
-    ne = dynamics.inverse_dynamics_on(arm, cylinder_map, q, qd, qdd, tip_force, payload_mass, backend=backend)
+    ne = dynamics.inverse_dynamics_on(arm, cylinder_map, tip_force, payload_mass, backend=backend)
     cd = np.asarray(cd, dtype=float)
     cylinder_power = dynamics.power(ne.cylinder_force, cd)
     cylinder_energy = dynamics.energy(t, cylinder_power)
@@ -222,7 +222,7 @@ def mixed(arm, t, c, cd, cdd, load: Load | None = None, backend: str = "vectoriz
                        tau=ne.tau, cylinder_force=ne.cylinder_force,
                        chamber_pressure=dynamics.chamber_pressures(arm, ne.cylinder_force), pin_force=ne.pin_force,
                        power=cylinder_power, total_power=dynamics.total_power(cylinder_power),
-                       cylinder_energy=cylinder_energy, energy=cylinder_energy.sum(axis=-1))
+                       cylinder_energy=cylinder_energy, energy=dynamics.total_power(cylinder_energy))
 
 
 # ------------------------------------------------------------------------------------------ (a) force
@@ -368,10 +368,17 @@ class _Stepper:
 
     def __init__(self, arm, force_at: ScalarForce, load):
         self.arm, self.force_at, self.load = arm, force_at, load
+        self._committed: tuple[list, kinematics.Chain] | None = None
         self.commit_load = getattr(load, "commit_at", None)
 
+    def chain(self, q: list) -> kinematics.Chain:
+        """The scalar Chain at q (the one built at the last commit when q is that state)."""
+        if self._committed is not None and self._committed[0] is q:
+            return self._committed[1]
+        return kinematics.Chain(self.arm, q)
+
     def acceleration(self, time: float, q: list, qd: list) -> list:
-        chain = kinematics.Chain(self.arm, q)
+        chain = self.chain(q)
         tip, payload = self.load.at(time, chain, qd)
         return dynamics.forward_dynamics_sample(self.arm, cylinders.CylinderMap(self.arm, chain), qd,
                                                 self.force_at(time), tip, payload)
@@ -391,8 +398,9 @@ class _Stepper:
                 [v + sixth * (a + 2.0 * b + 2.0 * c + d) for v, a, b, c, d in zip(qd, k1v, k2v, k3v, k4v)])
 
     def commit(self, time: float, q: list, qd: list) -> None:
+        self._committed = (q, kinematics.Chain(self.arm, q))
         if self.commit_load is not None:
-            self.commit_load(time, kinematics.Chain(self.arm, q), qd)
+            self.commit_load(time, self._committed[1], qd)
 
 
 def force(arm, t, cylinder_force, q0, qd0, load_fn: LoadFunction | None = None, dt: float | None = None
@@ -417,7 +425,7 @@ def force(arm, t, cylinder_force, q0, qd0, load_fn: LoadFunction | None = None, 
     velocity = np.asarray(qd0, dtype=float).reshape(3).tolist()
     states = [(position, velocity)]
     stepper.commit(times[0], position, velocity)
-    loads = [load.at(times[0], kinematics.Chain(arm, position), velocity)]
+    loads = [load.at(times[0], stepper.chain(position), velocity)]
     for k in range(t.size - 1):
         steps = max(1, math.ceil((times[k + 1] - times[k]) / step_max - 1e-9))
         edges = np.linspace(times[k], times[k + 1], steps + 1).tolist()
@@ -428,7 +436,7 @@ def force(arm, t, cylinder_force, q0, qd0, load_fn: LoadFunction | None = None, 
             raise ValueError(f"force condition: the state at t = {times[k + 1]} s is not finite "
                              f"(q = {position}, qd = {velocity})")
         states.append((position, velocity))
-        loads.append(load.at(times[k + 1], kinematics.Chain(arm, position), velocity))
+        loads.append(load.at(times[k + 1], stepper.chain(position), velocity))
 
     q = np.array([s[0] for s in states])
     qd = np.array([s[1] for s in states])

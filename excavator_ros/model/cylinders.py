@@ -82,15 +82,19 @@ class CylinderMap:
         self.chain = chain
         per_arm = _per_arm(arm) if per_arm is None else per_arm
         self.mounts, self._turning = per_arm.mounts, per_arm.turning
+        self.levers: List[Tuple[Pair, Pair]] = []
         self.points: List[Tuple[Pair, Pair]] = []
         self.vector: List[Pair] = []
         self.length: List[Column] = []
         self.inverse_length: List[Column] = []
         self._jacobian: Optional[List[List[Column]]] = None
+        self._velocities: Optional[Tuple[List[Column], List[Pair]]] = None
         for (body_from, local_from), (body_to, local_to) in self.mounts:
-            p_from, p_to = chain.point(body_from, local_from), chain.point(body_to, local_to)
+            levers = chain.lever(body_from, local_from) if body_from else None, chain.lever(body_to, local_to)
+            p_from, p_to = chain.point(body_from, local_from, levers[0]), chain.point(body_to, local_to, levers[1])
             dx, dz = p_to[0] - p_from[0], p_to[1] - p_from[1]
             length = chain.math.sqrt(dx * dx + dz * dz)
+            self.levers.append(levers)
             self.points.append((p_from, p_to))
             self.vector.append((dx, dz))
             self.length.append(length)
@@ -114,24 +118,30 @@ class CylinderMap:
             self._jacobian = rows
         return self._jacobian
 
-    def _relative(self, of: Callable[[int, Tuple[float, float]], Pair]) -> List[Pair]:
-        """of(P_to) - of(P_from) per cylinder (velocities or accelerations of the ends)."""
+    def _relative(self, of: Callable[..., Pair]) -> List[Pair]:
+        """of(P_to) - of(P_from) per cylinder (velocities or accelerations of the ends, Chain methods)."""
         out = []
-        for (body_from, local_from), (body_to, local_to) in self.mounts:
-            (fx, fz), (tx, tz) = of(body_from, local_from), of(body_to, local_to)
+        for ((body_from, local_from), (body_to, local_to)), (lever_from, lever_to) in zip(self.mounts, self.levers):
+            (fx, fz), (tx, tz) = of(body_from, local_from, lever_from), of(body_to, local_to, lever_to)
             out.append((tx - fx, tz - fz))
         return out
+
+    def _end_velocities(self) -> List[Pair]:
+        """d(d)/dt per cylinder, computed once per motion of the chain."""
+        rates = self.chain.joint_rates              # set_motion replaces this list: the cache follows it
+        if self._velocities is None or self._velocities[0] is not rates:
+            self._velocities = (rates, self._relative(self.chain.point_velocity))
+        return self._velocities[1]
 
     def rates(self) -> List[Column]:
         """cd = d . dd / c with dd = d(d)/dt (= J_c qd)."""
         return [(dx * vx + dz * vz) * inv
-                for (dx, dz), (vx, vz), inv in zip(self.vector, self._relative(self.chain.point_velocity),
-                                                    self.inverse_length)]
+                for (dx, dz), (vx, vz), inv in zip(self.vector, self._end_velocities(), self.inverse_length)]
 
     def accelerations(self) -> List[Column]:
         """cdd = (|dd|^2 + d . ddd) / c - (d . dd)^2 / c^3 (= J_c qdd + beta(q, qd))."""
         out = []
-        for (dx, dz), (vx, vz), (ax, az), inv in zip(self.vector, self._relative(self.chain.point_velocity),
+        for (dx, dz), (vx, vz), (ax, az), inv in zip(self.vector, self._end_velocities(),
                                                      self._relative(self.chain.point_acceleration),
                                                      self.inverse_length):
             along = (dx * vx + dz * vz) * inv                                 # d . dd / c

@@ -9,10 +9,13 @@ Two interchangeable backends compute the same quantities:
     eq. (3). ``data.f[joint]`` is then the spatial force the parent transmits to the child *subtree* through
     the joint, in the joint's local frame about the joint origin; it includes the actuation.
 ``backend="vectorized"`` (default)
-    The same quantities over a whole trajectory at once: joint torques and centre-of-mass accelerations from
-    the lambdified Kane equations (``kane``), and the transmitted forces from the planar balance of eq. (3)
-    summed from the bucket down: ``f_C = m3 (a3 - g) - F_tip - m_p g``, ``f_B = f_C + m2 (a2 - g)``,
-    ``f_A = f_B + m1 (a1 - g)``, with the transmitted moment about each pin equal to its joint torque.
+    The same quantities over a whole trajectory at once, as columns on one ``kinematics.Chain`` (the pins, link
+    angles and their cosines and sines computed once, shared with the cylinder maps): the forward pass of
+    eq. (1) gives each centre-of-mass acceleration a_k (the eq. 17 form) and angular acceleration alpha_k, eq.
+    (2) the inertial wrench ``m_k (a_k - g)``, ``I_k alpha_k``, and the backward pass of eq. (3) sums them from
+    the bucket down: ``f_C = m3 (a3 - g) - F_tip - m_p g``, ``f_B = f_C + m2 (a2 - g)``, ``f_A = f_B + m1 (a1 -
+    g)``, with the moments about each pin, whose axis component is the joint torque. Kane's equations
+    (``kane``, eq. 18) derive the same torques independently; the tests hold the three formulations together.
 
 Cylinders. ``tau = J_c^T F`` with ``J_c = dc/dq`` (ideal, frictionless cylinders, virtual work); the
 forces follow by solving that 3x3 system. A cylinder pushing with ``F > 0`` acts on its ``to`` body with
@@ -27,8 +30,10 @@ bucket. Pin wrenches are reported on the child body at its pin, in base_link axe
 
 External loads: a tip force ``(..., 2)`` [Fx, Fz] on the bucket at ``bucket_tip`` and the material weight
 ``payload_mass * g`` at config ``bucket.payload_centroid_xz_m`` (bucket frame; its inertia is neglected).
-For Pinocchio they enter as ``fext`` (``pinocchio.StdVec_Force``, one force per joint in that joint's
-local frame about its origin).
+For Pinocchio's RNEA they enter as ``fext`` (``pinocchio.StdVec_Force``, one force per joint in that joint's
+local frame about its origin). Forward dynamics (``pinocchio.aba``) takes instead the generalised forces of
+the cylinders and the loads by virtual work (``generalized_forces``: ``J_c^T F + J_tip^T F_tip + J_p^T W``),
+evaluated over a batch at once or, in the force condition's time stepper, on plain floats.
 """
 from __future__ import annotations
 
@@ -39,7 +44,6 @@ import pinocchio
 from scipy.integrate import cumulative_trapezoid
 
 from excavator_ros.model import cylinders, kane, kinematics
-from excavator_ros.model.config import BODY_NAMES
 
 PIN_NAMES: tuple[str, str, str] = ("A", "B", "C")
 BACKENDS: tuple[str, str] = ("vectorized", "pinocchio")
@@ -205,8 +209,15 @@ def external_forces(arm, tip_force=None, payload_mass: float = 0.0) -> pinocchio
 
 
 # --------------------------------------------------------------------------------- inverse dynamics
-def _inverse_pinocchio(arm, cylinder_map, q, qd, qdd, tip_force, payload_mass) -> tuple[np.ndarray, list]:
+def _chain_arrays(chain: kinematics.Chain) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """q, qd, qdd (N, 3) of a batch Chain with its motion set."""
+    return tuple(kinematics.stack_columns(columns, chain.shape) for columns in
+                 (chain.theta, chain.joint_rates, chain.joint_accels))
+
+
+def _inverse_pinocchio(arm, chain, tip_force, payload_mass) -> tuple[np.ndarray, list]:
     """Torques (N, 3) and transmitted wrenches (3 pins, each (N, 6), base_link axes, about each pin) by RNEA."""
+    q, qd, qdd = _chain_arrays(chain)
     model, data = arm.model, arm.data
     n = q.shape[0]
     tau = np.empty((n, 3))
@@ -222,38 +233,45 @@ def _inverse_pinocchio(arm, cylinder_map, q, qd, qdd, tip_force, payload_mass) -
     return tau, [transmitted[:, j] for j in range(3)]
 
 
-def _inverse_vectorized(arm, cylinder_map, q, qd, qdd, tip_force, payload_mass) -> tuple[np.ndarray, list]:
-    """Torques (N, 3) and transmitted wrenches (3 pins, each (N, 6)) from Kane's equations and the planar
-    eq. (3), summed from the bucket down: f_C = m3 (a3 - g) - F_tip - m_p g, f_B = f_C + m2 (a2 - g), ..."""
-    params = kane.KaneParameters.from_arm(arm)
-    values = kane.torques_and_accelerations(params, cylinder_map.chain.joint_trig, _columns(qd), _columns(qdd),
-                                            (tip_force[:, 0], tip_force[:, 1], payload_mass))
-    tau = kinematics.stack_columns(values[:3], q.shape[:1])
-    g = params.gravity
-    fx, fz = 0.0, 0.0
-    transmitted = [None, None, None]
-    for body in (2, 1, 0):                           # m_k (a_k - g) of the subtree, bucket first
-        mass = params.masses[body]
-        bx, bz = mass * values[3 + 2 * body], mass * (values[4 + 2 * body] + g)
-        if body == 2:                                # loads on the bucket
-            bx, bz = bx - tip_force[:, 0], bz - (tip_force[:, 1] - payload_mass * g)
-        fx, fz = bx + fx, bz + fz
-        transmitted[body] = _wrench_array((fx, fz, -tau[:, body]), q.shape[:1])   # joint axis is -y
-    return tau, transmitted
+def _inverse_vectorized(arm, chain, tip_force, payload_mass) -> tuple[np.ndarray, list]:
+    """Torques (N, 3) and transmitted wrenches (3 pins, each (N, 6)) by the planar Newton-Euler equations on
+    the Chain, the whole batch at once (module docstring)."""
+    g = arm.cfg.gravity_m_s2
+    fx, fz = np.ascontiguousarray(tip_force[:, 0]), np.ascontiguousarray(tip_force[:, 1])
+    weight = -g * payload_mass                                         # payload weight, along z
+    tip_x, tip_z = chain.lever(3, kinematics.tip_local(arm))
+    payload_x, _ = chain.lever(3, arm.cfg.bucket.payload_centroid_xz_m)
+    force_x, force_z = -fx, -fz - weight                               # what the loads take off the bucket
+    moment = -(tip_x * fz - tip_z * fx) - payload_x * weight           # ... and their moment about pin C
+    tau, transmitted = [None] * 3, [None] * 3
+    for body in (3, 2, 1):
+        if body < 3:                                                   # the child subtree, moved to this pin
+            (child_x, child_z), (pin_x, pin_z) = chain.origin[body + 1], chain.origin[body]
+            moment = moment + (child_x - pin_x) * force_z - (child_z - pin_z) * force_x
+        lever = chain.lever(body, arm.coms[body - 1])
+        ax, az = chain.point_acceleration(body, None, lever)           # centre of mass (eqs. 1, 17)
+        mass = arm.masses[body - 1]
+        inertial_x, inertial_z = mass * ax, mass * (az + g)             # m (a - g), eq. (2)
+        force_x, force_z = force_x + inertial_x, force_z + inertial_z  # eq. (3): subtree balance
+        moment = moment + arm.inertias_yy[body - 1] * chain.accel[body] + lever[0] * inertial_z - lever[1] * inertial_x
+        tau[body - 1] = moment
+        transmitted[body - 1] = _wrench_array((force_x, force_z, -moment), chain.shape)   # joint axis is -y
+    return kinematics.stack_columns(tau, chain.shape), transmitted
 
 
-def inverse_dynamics_on(arm, cylinder_map: cylinders.CylinderMap, q, qd, qdd, tip_force, payload_mass,
+def inverse_dynamics_on(arm, cylinder_map: cylinders.CylinderMap, tip_force, payload_mass,
                         backend: str = "vectorized") -> NEResult:
-    """:func:`inverse_dynamics` of an (N, 3) batch with (N, 2) tip forces and (N,) payloads, on the
-    CylinderMap of q the caller already holds (``conditions.mixed``), so nothing of q is recomputed."""
+    """:func:`inverse_dynamics` of an (N,) batch on a CylinderMap whose chain carries the motion
+    (``Chain.set_motion(qd, qdd)``), with (N, 2) tip forces and (N,) payloads: nothing of q is recomputed
+    (``conditions.mixed``)."""
     _check_backend(backend)
+    chain = cylinder_map.chain
     solve = _inverse_vectorized if backend == "vectorized" else _inverse_pinocchio
-    tau, transmitted = solve(arm, cylinder_map, q, qd, qdd, tip_force, payload_mass)
-    n = q.shape[0]
+    tau, transmitted = solve(arm, chain, tip_force, payload_mass)
     force = cylinder_forces_on(cylinder_map, _columns(tau))
     crossing = _crossing_columns(arm, cylinder_map, force)
-    pins = {name: transmitted[k] - _wrench_array(crossing[k], (n,)) for k, name in enumerate(PIN_NAMES)}
-    return NEResult(tau=tau, cylinder_force=kinematics.stack_columns(force, (n,)), pin_force=pins)
+    pins = {name: transmitted[k] - _wrench_array(crossing[k], chain.shape) for k, name in enumerate(PIN_NAMES)}
+    return NEResult(tau=tau, cylinder_force=kinematics.stack_columns(force, chain.shape), pin_force=pins)
 
 
 def inverse_dynamics(arm, q, qd, qdd, tip_force=None, payload_mass=None, backend: str = "vectorized"
@@ -264,7 +282,8 @@ def inverse_dynamics(arm, q, qd, qdd, tip_force=None, payload_mass=None, backend
     shape, (q, qd, qdd) = _batch(q, qd, qdd)
     tip, payload = _loads(q.shape[0], np.reshape(tip_force, (-1, 2)) if tip_force is not None else None,
                           np.reshape(payload_mass, -1) if payload_mass is not None else None)
-    result = inverse_dynamics_on(arm, _cylinder_map(arm, q), q, qd, qdd, tip, payload, backend)
+    chain = kinematics.Chain(arm, q).set_motion(qd, qdd)
+    result = inverse_dynamics_on(arm, cylinders.CylinderMap(arm, chain), tip, payload, backend)
     return NEResult(tau=result.tau.reshape(shape + (3,)), cylinder_force=result.cylinder_force.reshape(shape + (3,)),
                     pin_force={name: pin.reshape(shape + (6,)) for name, pin in result.pin_force.items()})
 
@@ -330,8 +349,9 @@ def power(cylinder_force, cylinder_rate) -> np.ndarray:
 
 
 def total_power(cylinder_power) -> np.ndarray:
-    """Total power (...) W, eq. (6): the sum over the three cylinders."""
-    return np.sum(cylinder_power, axis=-1)
+    """Total power (...) W, eq. (6): the sum over the three cylinders (of energies too: total energy)."""
+    cylinder_power = np.asarray(cylinder_power, dtype=float)
+    return cylinder_power[..., 0] + cylinder_power[..., 1] + cylinder_power[..., 2]
 
 
 def energy(t, power_series) -> np.ndarray:

@@ -91,8 +91,8 @@ class _Derivation:
     mass_matrix: sp.Matrix                     # M(q), from Kane's F_r*
     tau: sp.Matrix                             # -(F_r + F_r*) without actuators
     com_acceleration: sp.Matrix                # (6,) [ax, az] of the boom, stick, bucket centres of mass
-    tau_and_accelerations: Callable            # (trig, u, ud, loads, params) -> 9 arrays
-    mass_matrix_fn: Callable                   # (trig, params) -> 9 arrays (row-major)
+    tau_and_accelerations: Callable            # (q, u, ud, loads, params) -> 9 arrays
+    mass_matrix_fn: Callable                   # (q, params) -> 9 arrays (row-major)
 
 
 def _chain(q, u, l1, l2, l3, coms, xp, yp):
@@ -160,21 +160,9 @@ def _derive() -> _Derivation:
 
     parameter_symbols = (l1, l2, l3, *masses, *inertias, *[s for xy in coms for s in xy], g, xp, yp)
     load_symbols = (fx, fz, mp)
-    # The numeric functions take the joint angles through their cosines and sines (kinematics.Chain has them),
-    # so the trigonometric functions are not evaluated again: the expressions hold q only inside sin / cos.
-    trig_s = (*sp.symbols("cos_q1:4"), *sp.symbols("sin_q1:4"))
-    trig_of = {**{sp.cos(qi): ci for qi, ci in zip(q_s, trig_s[:3])},
-               **{sp.sin(qi): si for qi, si in zip(q_s, trig_s[3:])}}
-
-    def trig_form(exprs) -> list:
-        out = [sp.sympify(e).xreplace(trig_of) for e in exprs]
-        if any(e.free_symbols & set(q_s) for e in out):
-            raise RuntimeError("Kane's equations hold a joint angle outside sin/cos")  # not for this chain
-        return out
-
-    args_dyn = (trig_s, u_s, ud_s, load_symbols, parameter_symbols)
-    tau_and_acc = sp.lambdify(args_dyn, trig_form([*tau, *com_acc]), modules="numpy", cse=True)
-    mass_fn = sp.lambdify((trig_s, parameter_symbols), trig_form(mass_matrix), modules="numpy", cse=True)
+    args_dyn = (q_s, u_s, ud_s, load_symbols, parameter_symbols)
+    tau_and_acc = sp.lambdify(args_dyn, [*tau, *com_acc], modules="numpy", cse=True)
+    mass_fn = sp.lambdify((q_s, parameter_symbols), list(mass_matrix), modules="numpy", cse=True)
     return _Derivation(q=tuple(q_s), u=tuple(u_s), ud=tuple(ud_s), load_symbols=load_symbols,
                        parameter_symbols=parameter_symbols, mass_matrix=mass_matrix, tau=tau,
                        com_acceleration=com_acc, tau_and_accelerations=tau_and_acc, mass_matrix_fn=mass_fn)
@@ -201,20 +189,6 @@ def _loads(shape: tuple[int, ...], tip_force, payload_mass) -> tuple[np.ndarray,
     return force[..., 0], force[..., 1], mass
 
 
-def joint_trig(q) -> tuple:
-    """(cos q1, cos q2, cos q3, sin q1, sin q2, sin q3), each of q's leading shape (``kinematics.Chain``
-    holds the same as ``joint_trig``)."""
-    q = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
-    return (*np.cos(q), *np.sin(q))
-
-
-def torques_and_accelerations(params: KaneParameters, trig, qd, qdd, loads) -> list:
-    """The nine columns [tau1, tau2, tau3, a1x, a1z, a2x, a2z, a3x, a3z] of eq. (18) from the joint-angle
-    cosines and sines ``trig`` (:func:`joint_trig`), the rate and acceleration columns ``qd``, ``qdd`` (3
-    each) and ``loads`` = (Fx, Fz, payload mass) columns."""
-    return derivation().tau_and_accelerations(trig, qd, qdd, loads, params.as_args())
-
-
 def inverse_dynamics_with_accelerations(params: KaneParameters, q, qd, qdd, tip_force=None,
                                         payload_mass=None) -> tuple[np.ndarray, np.ndarray]:
     """Joint torques ``tau`` ``(..., 3)`` (eq. 18, ``tau = -(F_r + F_r*)``) and the centre-of-mass
@@ -225,8 +199,9 @@ def inverse_dynamics_with_accelerations(params: KaneParameters, q, qd, qdd, tip_
     """
     q, qd, qdd = (np.asarray(a, dtype=float) for a in (q, qd, qdd))
     shape = np.broadcast_shapes(q.shape, qd.shape, qdd.shape)[:-1]
-    values = torques_and_accelerations(params, joint_trig(q), np.moveaxis(qd, -1, 0), np.moveaxis(qdd, -1, 0),
-                                       _loads(shape, tip_force, payload_mass))
+    values = derivation().tau_and_accelerations(
+        np.moveaxis(q, -1, 0), np.moveaxis(qd, -1, 0), np.moveaxis(qdd, -1, 0),
+        _loads(shape, tip_force, payload_mass), params.as_args())
     tau = _stack(values[:3], shape, (3,))
     com_acc = _stack(values[3:], shape, (3, 2))
     return tau, com_acc
@@ -240,7 +215,7 @@ def inverse_dynamics(params: KaneParameters, q, qd, qdd, tip_force=None, payload
 def mass_matrix(params: KaneParameters, q) -> np.ndarray:
     """Kane's mass matrix ``M(q)`` ``(..., 3, 3)`` (the coefficient of ``u_dot`` in ``-F_r*``)."""
     q = np.asarray(q, dtype=float)
-    return _stack(derivation().mass_matrix_fn(joint_trig(q), params.as_args()), q.shape[:-1], (3, 3))
+    return _stack(derivation().mass_matrix_fn(np.moveaxis(q, -1, 0), params.as_args()), q.shape[:-1], (3, 3))
 
 
 def forward_dynamics(params: KaneParameters, q, qd, tau, tip_force=None, payload_mass=None) -> np.ndarray:

@@ -78,11 +78,6 @@ def unit(angle: np.ndarray) -> np.ndarray:
     return np.stack([np.cos(angle), np.sin(angle)], axis=-1)
 
 
-def link_angles(q: np.ndarray) -> np.ndarray:
-    """Absolute link angles [phi1, phi2, phi3] = cumulative sums of q (..., 3)."""
-    return np.cumsum(np.asarray(q, dtype=np.float64), axis=-1)
-
-
 def body_index(body: str) -> int:
     """0 for base, 1 boom, 2 stick, 3 bucket (ValueError naming a wrong body)."""
     if body not in BODY_NAMES:
@@ -196,8 +191,7 @@ class Chain:
     :meth:`add_link` extends it joint by joint (the sequential inverse of ``cylinders``).
 
     The link angles phi_k are sums of joint angles; their cosines and sines follow from those of the
-    joint angles by the angle-addition formulas, so the trigonometric functions run once per joint (Kane's
-    equations take the same joint-angle cosines and sines: :attr:`joint_trig`).
+    joint angles by the angle-addition formulas, so the trigonometric functions run once per joint.
     """
 
     def __init__(self, arm: Arm, q: Optional[Union[np.ndarray, Sequence[float]]] = None):
@@ -206,8 +200,6 @@ class Chain:
         self.math = np
         self.shape: Tuple[int, ...] = ()
         self.theta: List[Column] = []
-        self.joint_cos: List[Column] = []
-        self.joint_sin: List[Column] = []
         self.angle: List[Column] = [0.0]             # per body: base 0, then phi1, phi2, phi3
         self.cos: List[Column] = [1.0]
         self.sin: List[Column] = [ZERO]
@@ -233,8 +225,6 @@ class Chain:
             self.shape = np.shape(theta)
         c, s = self.math.cos(theta), self.math.sin(theta)
         self.theta.append(theta)
-        self.joint_cos.append(c)
-        self.joint_sin.append(s)
         if k == 0:
             self.angle.append(theta)
             self.cos.append(c)
@@ -249,39 +239,38 @@ class Chain:
             length = self.lengths[k]
             self.origin.append((ox + length * self.cos[k + 1], oz + length * self.sin[k + 1]))
 
-    @property
-    def joint_trig(self) -> Tuple[Column, ...]:
-        """(cos theta1, cos theta2, cos theta3, sin theta1, sin theta2, sin theta3)."""
-        return (*self.joint_cos, *self.joint_sin)
-
     def set_motion(self, qd, qdd=None) -> "Chain":
         """Set joint rates qd and accelerations qdd (arrays (..., 3) or three columns; qdd None: zero, the
         velocity-product terms alone); returns the chain."""
-        rates = [qd[..., k] for k in range(3)] if isinstance(qd, np.ndarray) else list(qd)
         accels = ([ZERO] * 3 if qdd is None else
                   [qdd[..., k] for k in range(3)] if isinstance(qdd, np.ndarray) else list(qdd))
-        self.joint_rates, self.joint_accels = rates, accels
-        w1 = rates[0]
-        w2 = w1 + rates[1]
+        if qd is not self.joint_rates:               # the same rates again (new accelerations): keep their part
+            rates = [qd[..., k] for k in range(3)] if isinstance(qd, np.ndarray) else list(qd)
+            w1 = rates[0]
+            w2 = w1 + rates[1]
+            self.joint_rates, self.rate = qd if isinstance(qd, list) else rates, [ZERO, w1, w2, w2 + rates[2]]
+            velocity = [(ZERO, ZERO), (ZERO, ZERO)]
+            for body in (1, 2):                      # pin of body + 1 = origin + l e(phi) (eq. 16)
+                w, length = self.rate[body], self.lengths[body - 1]
+                (vx, vz), ex, ez = velocity[body], length * self.cos[body], length * self.sin[body]
+                velocity.append((vx - w * ez, vz + w * ex))
+            self.origin_velocity = velocity
         a1 = accels[0]
         a2 = a1 + accels[1]
-        self.rate = [ZERO, w1, w2, w2 + rates[2]]
-        self.accel = [ZERO, a1, a2, a2 + accels[2]]
-        velocity, acceleration = [(ZERO, ZERO), (ZERO, ZERO)], [(ZERO, ZERO), (ZERO, ZERO)]
-        for body in (1, 2):                          # pin of body + 1 = origin + l e(phi) (eqs. 16-17)
-            w, alpha = self.rate[body], self.accel[body]
-            length = self.lengths[body - 1]
-            ex, ez = length * self.cos[body], length * self.sin[body]
-            (vx, vz), (ax, az) = velocity[body], acceleration[body]
+        self.joint_accels, self.accel = accels, [ZERO, a1, a2, a2 + accels[2]]
+        acceleration = [(ZERO, ZERO), (ZERO, ZERO)]
+        for body in (1, 2):                          # eq. (17) for the pins
+            w, alpha, length = self.rate[body], self.accel[body], self.lengths[body - 1]
+            (ax, az), ex, ez = acceleration[body], length * self.cos[body], length * self.sin[body]
             w2 = w * w
-            velocity.append((vx - w * ez, vz + w * ex))
             acceleration.append((ax - alpha * ez - w2 * ex, az + alpha * ex - w2 * ez))
-        self.origin_velocity, self.origin_acceleration = velocity, acceleration
+        self.origin_acceleration = acceleration
         return self
 
     # ------------------------------------------------------------------ points of the bodies
-    def _lever(self, body: int, local) -> Pair:
-        """R(phi_body) p: the point ``local`` of ``body`` from the body's origin, in base_link axes."""
+    def lever(self, body: int, local) -> Pair:
+        """R(phi_body) p: the point ``local`` of ``body`` from the body's origin, in base_link axes (a body
+        point's lever can be computed once and handed to the methods below)."""
         if isinstance(local, np.ndarray):
             x, z = local[..., 0], local[..., 1]
         else:
@@ -289,26 +278,27 @@ class Chain:
         c, s = self.cos[body], self.sin[body]
         return c * x - s * z, s * x + c * z
 
-    def point(self, body: int, local) -> Pair:
+    def point(self, body: int, local, lever: Optional[Pair] = None) -> Pair:
         """Base_link (x, z) of the point ``local`` ([x, z] in the body frame) of ``body`` (eq. 12)."""
         if body == 0:
             return (local[..., 0], local[..., 1]) if isinstance(local, np.ndarray) else tuple(local)
-        (ox, oz), (rx, rz) = self.origin[body], self._lever(body, local)
+        (ox, oz), (rx, rz) = self.origin[body], self.lever(body, local) if lever is None else lever
         return ox + rx, oz + rz
 
-    def point_velocity(self, body: int, local) -> Pair:
+    def point_velocity(self, body: int, local, lever: Optional[Pair] = None) -> Pair:
         """d(x, z)/dt of a body point (eq. 16): the origin's velocity + phid_body perp(R p)."""
         if body == 0:
             return ZERO, ZERO
-        (vx, vz), (rx, rz), w = self.origin_velocity[body], self._lever(body, local), self.rate[body]
+        (vx, vz), w = self.origin_velocity[body], self.rate[body]
+        rx, rz = self.lever(body, local) if lever is None else lever
         return vx - w * rz, vz + w * rx
 
-    def point_acceleration(self, body: int, local) -> Pair:
+    def point_acceleration(self, body: int, local, lever: Optional[Pair] = None) -> Pair:
         """d2(x, z)/dt2 of a body point (eq. 17): the origin's + phidd perp(R p) - phid^2 R p."""
         if body == 0:
             return ZERO, ZERO
-        (ax, az), (rx, rz) = self.origin_acceleration[body], self._lever(body, local)
-        w, alpha = self.rate[body], self.accel[body]
+        (ax, az), w, alpha = self.origin_acceleration[body], self.rate[body], self.accel[body]
+        rx, rz = self.lever(body, local) if lever is None else lever
         w2 = w * w
         return ax - alpha * rz - w2 * rx, az + alpha * rx - w2 * rz
 
@@ -424,7 +414,10 @@ def tip_acceleration(arm: Arm, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -
 
 # ------------------------------------------------------------------------------------------- inverse
 def _wrap(angle, mid):
-    return mid + np.mod(angle - mid + np.pi, 2.0 * np.pi) - np.pi
+    shifted = angle - mid + np.pi                    # in [0, 2 pi) for an angle inside the window
+    if np.all((shifted >= 0.0) & (shifted < 2.0 * np.pi)):
+        return mid + shifted - np.pi                 # what the mod form gives there (its mod is exact)
+    return mid + np.mod(shifted, 2.0 * np.pi) - np.pi
 
 
 def wrap_to_limits(arm: Arm, q: np.ndarray) -> np.ndarray:
@@ -450,6 +443,8 @@ def limit_violation(arm: Arm, q: np.ndarray) -> Optional[Tuple[int, int]]:
     """(flat sample index, joint index) of the first joint angle outside its limits, or None."""
     flat = np.asarray(q, dtype=np.float64).reshape(-1, 3)
     bad = (flat < arm.joint_lower) | (flat > arm.joint_upper)
+    if not bad.any():
+        return None
     index = _first(bad.any(axis=1))
     return None if index < 0 else (index, int(np.flatnonzero(bad[index])[0]))
 
@@ -461,7 +456,10 @@ def check_finite(describe, **arrays: np.ndarray) -> None:
     for name, values in arrays.items():
         flat = np.asarray(values, dtype=np.float64)
         flat = flat.reshape(flat.shape[0], -1) if flat.ndim else flat.reshape(1, 1)
-        index = _first(~np.isfinite(flat).all(axis=1))
+        finite = np.isfinite(flat)
+        if finite.all():
+            continue
+        index = _first(~finite.all(axis=1))
         if index >= 0:
             raise ReachError(index, "not finite", f"{describe(index)}: {name} = "
                              f"{np.array2string(flat[index], precision=6)}: must be finite", name, None)

@@ -123,8 +123,8 @@ def _eq4(cfg, soil, t, tip_vel, phi, depth, volume, travel) -> SoilLoad:
     cutting, friction, filling = _terms(cfg, soil, depth, volume, travel)
     resistance = cutting + friction + filling
     bottom = np.asarray(phi, dtype=float) + cfg.bucket.bottom_angle_rad
-    speed = np.hypot(tip_vel[:, 0], tip_vel[:, 1])
-    digging = np.where(speed > 0.0, np.arctan2(tip_vel[:, 1], tip_vel[:, 0]), bottom)
+    speed_squared = tip_vel[:, 0] * tip_vel[:, 0] + tip_vel[:, 1] * tip_vel[:, 1]
+    digging = np.where(speed_squared > 0.0, np.arctan2(tip_vel[:, 1], tip_vel[:, 0]), bottom)
     force = -resistance[:, None] * np.stack((np.cos(bottom), np.sin(bottom)), axis=-1)
     return SoilLoad(t=t, force_xz=force, resistance=resistance,
                     tangential=resistance * np.cos(bottom - digging), normal=resistance * np.sin(bottom - digging),

@@ -204,8 +204,11 @@ class TipPath:
 
     @cached_property
     def _derivatives(self) -> PathDerivatives:
-        first = self._spline(self.t, 1)
-        second = self._spline(self.t, 2)
+        # At a knot t_i the spline is its piece i at offset 0, whose derivatives are the coefficients times
+        # 1! and 2! (exactly what evaluating the spline there gives); the last knot ends the last piece.
+        spline = self._spline
+        first, second = np.concatenate((spline.c[2], spline(self.t[-1:], 1))), np.concatenate(
+            (2.0 * spline.c[1], spline(self.t[-1:], 2)))
         for array in (first, second):
             array.setflags(write=False)
         return PathDerivatives(first[:, :2], second[:, :2], first[:, 2], second[:, 2])
@@ -298,9 +301,10 @@ def paper_path(cfg, profile: str, duration: float | None = None, rate_hz: float 
 
     _, u, n = face_axes(cfg)
     wave = math.pi / length
-    d = depth * np.sin(wave * s)
-    dd_ds = depth * wave * np.cos(wave * s)
-    d2d_ds2 = -depth * wave ** 2 * np.sin(wave * s)
+    sine, cosine = np.sin(wave * s), np.cos(wave * s)
+    d = depth * sine
+    dd_ds = depth * wave * cosine
+    d2d_ds2 = -depth * wave ** 2 * sine
     g = np.sqrt(1.0 + dd_ds ** 2)                 # |dxz/ds|
     g_s = dd_ds * d2d_ds2 / g                      # d|dxz/ds|/ds
     s_dot = speed / g

@@ -49,16 +49,16 @@ from excavator_ros.nodes.common import (
 NODE_NAME = "bag_recorder"
 DEFAULTS = node_defaults(NODE_NAME)
 PARAMS = (
-    Param("bag_path", DEFAULTS["bag_path"], "Bag folder to create (must not exist). Empty: rosbag2_<date>-<time> in the "
-          "working directory."),
+    Param("bag_path", DEFAULTS["bag_path"], "Bag folder to create (must not exist). Empty: "
+          "rosbag2_<date>-<time> in the working directory."),
     Param("storage", DEFAULTS["storage"], "Storage plugin.", choices=tuple(STORAGES)),
     Param("topics", list(RECORDED_BY_DEFAULT), "Topics to record (relative names follow the namespace)."),
-    Param("flush_period_s", DEFAULTS["flush_period_s"], "Write the open chunk to disk at least this often (s): the most a SIGKILL "
-          "loses.", range=(0.01, 60.0)),
-    Param("status_period_s", DEFAULTS["status_period_s"], "Period of recorder_status updates and graph polling for topics of "
-          "unknown type (s).", range=(0.01, 60.0)),
-    Param("metadata_json", DEFAULTS["metadata_json"], "JSON object stored in the bag's custom_data (one entry per key; "
-          "non-string values JSON-encoded), e.g. the run's profile, duration and condition."),
+    Param("flush_period_s", DEFAULTS["flush_period_s"], "Write the open chunk to disk at least this often "
+          "(s): the most a SIGKILL loses.", range=(0.01, 60.0)),
+    Param("status_period_s", DEFAULTS["status_period_s"], "Period of recorder_status updates and graph "
+          "polling for topics of unknown type (s).", range=(0.01, 60.0)),
+    Param("metadata_json", DEFAULTS["metadata_json"], "JSON object stored in the bag's custom_data (one "
+          "entry per key; non-string values JSON-encoded), e.g. the run's profile, duration and condition."),
 )
 
 

@@ -388,6 +388,16 @@ def joint_trajectory_message(names: Sequence[str], t: np.ndarray, stamp: TimeMsg
     return msg
 
 
+def force_command_message(names: Sequence[str], t: np.ndarray, cylinder_force: np.ndarray, c0: np.ndarray,
+                          cd0: np.ndarray, stamp: TimeMsg | None = None):
+    """``force_command`` for the simulator's force condition: effort = cylinder force (N) at each time
+    from start ``t``; the first point also carries the initial lengths ``c0`` (m) and rates ``cd0`` (m/s)."""
+    msg = joint_trajectory_message(names, np.asarray(t) - t[0], stamp or TimeMsg(), effort=cylinder_force)
+    msg.points[0].positions = np.asarray(c0, dtype=np.float64).tolist()
+    msg.points[0].velocities = np.asarray(cd0, dtype=np.float64).tolist()
+    return msg
+
+
 # ------------------------------------------------------------------------------------- main()
 def usage(prog: str, description: str, params: Sequence[Param]) -> str:
     """``--help`` text: what the node does and every parameter with its default."""

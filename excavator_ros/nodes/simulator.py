@@ -29,10 +29,12 @@ starts one state period after the last sample of run k. A new trajectory aborts 
 starts a new one.
 
 Pacing and flow control. ``real_time_factor`` 1.0 paces samples by the wall clock (2.0: twice as fast);
-0.0 streams as fast as the subscribers take it. In both, all publishers are reliable + keep_all, and every
-``inflight_window`` samples (and at the end of a run) the simulator waits until every matched subscriber
-has acknowledged every state message (``wait_for_all_acked``; /clock excepted, see ``_wait_acked``), so a
-slow recorder slows the stream instead of losing samples, and at most one window is in flight. With
+0.0 streams as fast as the subscribers take it. No sample is lost in either: all publishers are reliable
++ keep_all, so DDS keeps every sample until each reliable reader has it, and the writer blocks when its
+history is full (the recorder's bag count equals ``published``: test/ros). A bounded in-flight window on
+top is optional: with ``inflight_window`` N > 0, every N samples the simulator waits until every matched
+subscriber has acknowledged every state message (``wait_for_all_acked``, see ``_wait_acked``); it is off
+(0) by default because Fast DDS acknowledges only on its periodic heartbeat (up to ~3 s per wait here). With
 ``wait_for_subscribers`` N > 0 a run starts streaming only once every state topic has N matched
 subscribers (``run_status`` error after ``subscriber_timeout_s``).
 
@@ -46,10 +48,8 @@ run that starts clears ``error``.
 """
 from __future__ import annotations
 
-import math
 import threading
 import time
-from collections.abc import Callable
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
@@ -103,7 +103,7 @@ PARAMS = (
     Param("subscriber_timeout_s", DEFAULTS["subscriber_timeout_s"], "Longest wait for those subscribers (s).",
           range=(0.0, 3600.0)),
     Param("inflight_window", DEFAULTS["inflight_window"], "Samples published between waits for every "
-          "subscriber's acknowledgement.", range=(1, 1000000)),
+          "subscriber's acknowledgement; 0: no waits (keep_all reliable only).", range=(0, 1000000)),
     Param("ack_timeout_s", DEFAULTS["ack_timeout_s"], "Longest wait for acknowledgements (s) before a warning.",
           range=(0.0, 3600.0)),
 )
@@ -211,7 +211,8 @@ class Simulator(Node):
 
     # ----------------------------------------------------------------------------------- input
     def _on_input(self, msg) -> None:
-        """Validate a received trajectory and start its run in the worker thread."""
+        """Validate and compute a received trajectory (in this callback: a rejection never touches the run
+        being streamed), then stream it as the next run."""
         names = self.arm.cylinder_names
         try:
             if self.condition == "mixed":
@@ -222,7 +223,15 @@ class Simulator(Node):
             self._reject(str(exc))
             return
         compute = self._mixed_run if self.condition == "mixed" else self._force_run
-        self._start(lambda: compute(data))
+        try:
+            result = compute(data)
+        except ReachError as exc:
+            self._reject(f"{self.input_topic}: point {exc.index}: {exc.reason}: {exc}")
+            return
+        except ValueError as exc:
+            self._reject(f"{self.input_topic}: {exc}")
+            return
+        self._start(result)
 
     def _state_times(self, t: np.ndarray) -> np.ndarray:
         return np.linspace(t[0], t[-1], sample_count(t[-1] - t[0], self.p["state_rate_hz"]))
@@ -246,10 +255,13 @@ class Simulator(Node):
                                              condition="force")
 
     # ------------------------------------------------------------------------------- run control
-    def _start(self, compute: Callable[[], pipeline.DigResult]) -> None:
+    def _start(self, result: pipeline.DigResult) -> None:
+        """Abort the running run (if any) and stream ``result`` as the next run, in the worker thread."""
         self._halt()
+        stream = RunStream(self.arm, result, self._next_time)
+        self._update(state="running", run=self._status["run"] + 1, samples=stream.size, sent=0, error=None)
         self._stop = threading.Event()
-        self._worker = threading.Thread(target=self._run, args=(compute, self._stop), daemon=True)
+        self._worker = threading.Thread(target=self._run, args=(stream, self._stop), daemon=True)
         self._worker.start()
 
     def _halt(self) -> None:
@@ -258,19 +270,7 @@ class Simulator(Node):
             self._worker.join()
             self._worker = None
 
-    def _run(self, compute: Callable[[], pipeline.DigResult], stop: threading.Event) -> None:
-        try:
-            result = compute()
-        except ReachError as exc:
-            self._reject(f"{self.input_topic}: point {exc.index}: {exc.reason}: {exc}")
-            return
-        except ValueError as exc:
-            self._reject(f"{self.input_topic}: {exc}")
-            return
-        if stop.is_set():
-            return
-        stream = RunStream(self.arm, result, self._next_time)
-        self._update(state="running", run=self._status["run"] + 1, samples=stream.size, sent=0, error=None)
+    def _run(self, stream: RunStream, stop: threading.Event) -> None:
         if not self._wait_for_subscribers(stop):
             return
         self.get_logger().info(f"run {self._status['run']}: {stream.size} samples, sim time "
@@ -301,6 +301,8 @@ class Simulator(Node):
                     break
             elif stop.is_set():
                 break
+            if not self.context.ok():
+                return
             stream.publish(i, self.streams)
             with self._lock:
                 for topic in published:
@@ -308,7 +310,7 @@ class Simulator(Node):
                 self._status["sent"] = i + 1
                 self._status["sim_time"] = stream.t[i]
             self._next_time = stream.t[i] + 1.0 / self.p["state_rate_hz"]
-            if (i + 1) % window == 0 or i + 1 == stream.size:
+            if window and (i + 1) % window == 0:
                 self._wait_acked(stop)
         else:
             self._update(state="complete")
@@ -318,20 +320,16 @@ class Simulator(Node):
     def _wait_acked(self, stop: threading.Event) -> None:
         """Block until every matched subscriber acknowledged everything published on the state topics.
 
-        /clock is left out: every use_sim_time node reads it best effort (rclpy's TimeSource), and with
-        such readers Fast DDS's wait_for_all_acked takes a full heartbeat period (~3 s measured) every
-        time. Its reliable readers (the recorder) are paced by the acknowledgements of the other topics.
+        /clock is left out: every use_sim_time node reads it best effort (rclpy's TimeSource). Fast DDS
+        acknowledges on its periodic heartbeat, so each wait takes up to that period (~3 s measured here):
+        hence ``inflight_window`` 0 (off) by default.
         """
         timeout = Duration(seconds=self.p["ack_timeout_s"])
         for topic in ACKED_STREAMS:
             if stop.is_set():
                 return
             pub = self.streams[topic]
-            t0 = time.monotonic()
-            self.get_logger().info(f"DEBUG start {topic}")
-            ok = pub.wait_for_all_acked(timeout)
-            self.get_logger().info(f"DEBUG {topic} {ok} {time.monotonic()-t0:.3f}")
-            if pub.get_subscription_count() and not ok:
+            if pub.get_subscription_count() and not pub.wait_for_all_acked(timeout):
                 self.get_logger().warning(f"{topic}: subscribers did not acknowledge within "
                                           f"{self.p['ack_timeout_s']} s")
 
@@ -339,8 +337,7 @@ class Simulator(Node):
     def _reject(self, error: str) -> None:
         """Log and report a rejected input; a run being streamed goes on (its state stays running)."""
         self.get_logger().error(f"rejected: {error}")
-        streaming = self._worker is not None and self._worker.is_alive() and self._status["state"] == "running" \
-            and threading.current_thread() is not self._worker
+        streaming = self._worker is not None and self._worker.is_alive() and self._status["state"] == "running"
         self._update(error=error, rejected=self._status["rejected"] + 1, **({} if streaming else {"state": "error"}))
 
     def _update(self, **fields) -> None:
@@ -349,6 +346,8 @@ class Simulator(Node):
         self._publish_status()
 
     def _publish_status(self) -> None:
+        if not self.context.ok():
+            return
         with self._lock:
             status = {k: v for k, v in self._status.items() if v is not None}
             status["published"] = dict(status["published"])
