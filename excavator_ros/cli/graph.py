@@ -290,7 +290,7 @@ def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", p
             duration_s: float = 0.0, path_file: str | Path | None = None, config_file: str | Path | None = None,
             state_rate_hz: float | None = None, real_time_factor: float = 0.0, force_command=None,
             metadata: Mapping[str, Any] | None = None, namespace: str = "", timeout_s: float = 120.0,
-            startup_timeout_s: float = 60.0, simulator_params: Mapping[str, Any] | None = None) -> DigRun:
+            startup_timeout_s: float = 120.0, simulator_params: Mapping[str, Any] | None = None) -> DigRun:
     """One dig through the node graph into the new bag folder ``bag`` (see module doc).
 
     ``force_command``: for ``condition="force"``, the trajectory_msgs/JointTrajectory to publish (built
