@@ -49,6 +49,7 @@ setup(
         'test': [
             'pytest>=8',
             'pytest-xdist>=3.5',
+            'pytest-timeout>=2.2',
             'mujoco>=3.1',
             'colcon-common-extensions',
             'dask[distributed]>=2024.1',

@@ -15,9 +15,11 @@ Real time (real_time_factor 1.0)
     bench/ros_peer.py paced by absolute wall-clock deadlines, measured by the same computation.
 
 Memory
-    The simulator's RSS (psutil) sampled while it streams a long dig as fast as it can; growth per
-    sim-hour = least-squares slope of RSS against sim time (sim time of a sample = the probe's count of
-    states / state rate). The full run streams one hour of sim time; --quick streams less and extrapolates
+    The simulator's RSS (psutil, every RSS_PERIOD_S) sampled while it streams a long dig as fast as it can;
+    growth per sim-hour = least-squares slope of RSS against sim time (sim time of a sample: linear
+    between the probe's first state and run_status complete). One run may last at most the config's
+    digging.max_duration_s (600 s: a one-hour run would also need ~0.6 GB for its vectorised arrays), so
+    the full run streams that longest run and --quick/--smoke less; the slope is scaled to a sim-hour
     (``rss_extrapolated`` and ``rss_sim_s`` in the JSON say so).
 """
 from __future__ import annotations
@@ -27,6 +29,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,8 +41,11 @@ from bench import probe
 from bench.harness import ratio
 from excavator_ros.cli import graph
 from excavator_ros.io import bags
+from excavator_ros.model.config import load_config
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
+#: Period of the simulator RSS samples of the memory figure (s).
+RSS_PERIOD_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -52,7 +58,9 @@ class RosSettings:
     deadline_s: float
 
 
-FULL = RosSettings(repeats=3, dig_duration_s=7.5, rates_hz=(100.0, 1000.0), memory_sim_s=3600.0,
+#: The longest single run the config allows (digging.max_duration_s): the full memory run streams it.
+LONGEST_RUN_S = load_config().digging.max_duration_s
+FULL = RosSettings(repeats=3, dig_duration_s=7.5, rates_hz=(100.0, 1000.0), memory_sim_s=LONGEST_RUN_S,
                    memory_rate_hz=100.0, deadline_s=1800.0)
 QUICK = RosSettings(repeats=1, dig_duration_s=1.0, rates_hz=(100.0, 1000.0), memory_sim_s=20.0,
                     memory_rate_hz=100.0, deadline_s=600.0)
@@ -140,56 +148,69 @@ def _final_status(statuses: list[dict]) -> dict:
     raise RuntimeError("the probe saw no run_status complete/error")
 
 
+class RssSampler:
+    """Samples a process's RSS every :data:`RSS_PERIOD_S` in a thread, from :meth:`start` to :meth:`stop`."""
+
+    def __init__(self) -> None:
+        self.samples: list[tuple[float, int]] = []        # (time.time(), bytes)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self, pid: int) -> None:
+        process = psutil.Process(pid)
+
+        def sample() -> None:
+            while not self._stop.wait(RSS_PERIOD_S):
+                try:
+                    self.samples.append((time.time(), process.memory_info().rss))
+                except psutil.NoSuchProcess:
+                    return
+        self._thread = threading.Thread(target=sample, name="rss-sampler", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+
+
 def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s: float, deadline_s: float,
               path_rate_hz: float = 0.0, sample_rss: bool = False) -> GraphRun:
-    """One dig through the node graph (recorder, simulator, trajectory_generator, ik_solver) plus
-    bench/probe.py, on a leased ROS domain; the figures of the run (module doc)."""
+    """One dig through the node graph (excavator_ros.cli.graph.run_dig: recorder, simulator, ik_solver,
+    trajectory_generator) plus bench/probe.py, on a leased ROS domain; the figures of the run (module doc)."""
     bag, probe_json, ready = workdir / "bag", workdir / "probe.json", workdir / "probe.ready"
-    streams = graph.stream_topics_resolved("/")
-    rss: list[tuple[float, int]] = []
-    with graph.ProcessGraph(workdir / "logs") as nodes, graph.Probe(nodes.domain_id) as status:
-        status.subscribe("run_status")
-        status.subscribe("recorder_status")
+    rss = RssSampler()
+
+    def attach(nodes: graph.ProcessGraph, status: graph.Probe) -> None:
+        """Before the trigger: the bench probe has matched joint_states too; RSS sampling starts."""
+        nodes.wait_until(lambda: status.node.count_subscribers("joint_states") >= 2, deadline_s,
+                         "the recorder and the bench probe to subscribe joint_states")
+        if sample_rss:
+            rss.start(nodes.nodes["simulator"].popen.pid)
+
+    with graph.ProcessGraph(workdir / "logs") as nodes:
         timing = bench_process("probe", ["--out", str(probe_json), "--ready", str(ready),
                                          "--deadline-s", repr(deadline_s)], nodes.env, workdir / "probe.log")
         try:
             nodes.wait_until(lambda: ready.exists() or timing.poll() is not None, deadline_s, "the bench probe")
             launched = time.time()
-            nodes.start("bag_recorder", {"bag_path": str(bag), "use_sim_time": True})
-            nodes.wait_until(lambda: status.status("recorder_status"), deadline_s, "recorder_status")
-            simulator = nodes.start("simulator", {"real_time_factor": float(real_time_factor),
-                                                  "state_rate_hz": float(rate_hz), "wait_for_subscribers": 1})
-            nodes.wait_until(lambda: all(status.status("recorder_status")["matched"].get(t, 0) >= 1 for t in streams)
-                             and status.node.count_subscribers("joint_states") >= 2, deadline_s,
-                             "the recorder and the bench probe to subscribe")
-            nodes.start("trajectory_generator", {"duration": float(duration_s),
-                                                 "sample_rate_hz": float(path_rate_hz), "use_sim_time": True})
-            nodes.start("ik_solver", {"use_sim_time": True})
-            memory = psutil.Process(simulator.popen.pid)
-
-            def finished() -> dict | None:
-                if sample_rss:
-                    rss.append((time.time(), memory.memory_info().rss))
-                return graph._finished(status.status("run_status"))
-
-            final = nodes.wait_until(finished, deadline_s, "run_status complete")
-            if final["state"] == "error":
-                raise RuntimeError(f"simulator: {final.get('error', 'run failed')}")
-            nodes.wait_until(lambda: graph._recorded_all(status.status("recorder_status"), final, "/"), deadline_s,
-                             "the recorder to write every published message")
+            run = graph.run_dig(bag, workdir / "logs", duration_s=duration_s, state_rate_hz=rate_hz,
+                                path_rate_hz=path_rate_hz, real_time_factor=real_time_factor, timeout_s=deadline_s,
+                                startup_timeout_s=deadline_s, graph=nodes, before_trigger=attach)
             wait_all([timing], deadline_s)
         finally:
+            rss.stop()
             if timing.poll() is None:
                 timing.terminate()
                 timing.wait()
-        nodes.stop()
     seen = json.loads(probe_json.read_text())
     counts = bags.bag_info(bag).counts
+    final = run.run_status
     return GraphRun(rate_hz=rate_hz, sim_s=(final["samples"] - 1) / rate_hz, launched_wall_s=launched,
                     first_state_wall_s=seen["first_state_wall_s"],
                     complete_wall_s=_final_status(seen["statuses"])["wall_s"],
                     state_monotonic_s=seen["state_monotonic_s"], published=final["published"],
-                    in_bag={t: counts.get(t, 0) for t in streams}, rss=rss)
+                    in_bag={t: counts.get(t, 0) for t in graph.stream_topics_resolved("/")}, rss=rss.samples)
 
 
 def rate_tag(rate_hz: float) -> str:

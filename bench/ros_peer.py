@@ -9,7 +9,8 @@ and counts them. No model, no bag writing, no flow control beyond what reliable 
 this pair reaches is the most any node graph on this machine can move.
 
 With ``--paced`` the publisher sends sample ``i`` at ``start + i / rate`` by the wall clock (absolute
-deadlines, ``time.sleep``): the peer of the real-time jitter figure. The subscriber always records the
+deadlines, paced as the simulator paces: ``excavator_ros.nodes.common.wait_until`` with the simulator's
+default ``spin_wait_s``): the peer of the real-time jitter figure. The subscriber always records the
 ``time.monotonic()`` receipt time of every ``joint_states`` message, as bench/probe.py does for the
 simulator, so both jitter figures come from the same computation.
 
@@ -25,6 +26,7 @@ from __future__ import annotations
 import argparse
 import array
 import json
+import threading
 import time
 from pathlib import Path
 
@@ -37,7 +39,18 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from excavator_ros.model.config import CYLINDER_NAMES, JOINT_NAMES
-from excavator_ros.nodes.common import POWER_TOTAL, SIMULATOR_STREAMS, STREAM_QOS, TOPICS, time_msg
+from excavator_ros.nodes.common import (
+    POWER_TOTAL,
+    SIMULATOR_STREAMS,
+    STREAM_QOS,
+    TOPICS,
+    node_defaults,
+    time_msg,
+    wait_until,
+)
+
+#: The simulator's pacing (config/nodes.yaml), so the paced peer is paced the same way.
+SPIN_WAIT_S = node_defaults("simulator")["spin_wait_s"]
 
 # JointState channel names per topic; every other stream carries no names.
 JOINT_STATE_NAMES: dict[str, tuple[str, ...]] = {
@@ -102,10 +115,11 @@ class PeerPublisher(Node):
 
     def publish_all(self, samples: int, rate_hz: float, paced: bool, ack_timeout_s: float) -> dict:
         start = time.time()
-        start_monotonic = time.monotonic()
+        start_perf = time.perf_counter()
+        never = threading.Event()
         for sample in range(samples):
             if paced:
-                time.sleep(max(0.0, start_monotonic + sample / rate_hz - time.monotonic()))
+                wait_until(start_perf + sample / rate_hz, never, SPIN_WAIT_S)
             for pub, msg in self.pubs.values():
                 fill(msg, sample, rate_hz)
                 pub.publish(msg)

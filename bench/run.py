@@ -97,6 +97,22 @@ def run_sections(settings: dict[str, object], sections: tuple[str, ...]) -> dict
     return figures
 
 
+RATES = (("100hz", "100 Hz"), ("1khz", "1 kHz"))      # JSON key suffix, label
+RTF_GOALS = {"100hz": ">= 50", "1khz": ">= 5"}
+JITTER_GOALS = {"p50": "", "p99": "<= 1 ms"}
+
+
+def _rtf_row(tag: str, label: str) -> tuple:
+    return (f"ROS RTF, {label} states", f"ros_rtf_{tag}", "bare rclpy", f"bare_rclpy_rtf_{tag}",
+            f"ros_rtf_over_bare_rclpy_{tag}", RTF_GOALS[tag])
+
+
+def _jitter_row(quantile: str, tag: str, label: str) -> tuple:
+    return (f"jitter {quantile}, ms, {label}", f"jitter_{quantile}_ms_{tag}", "paced bare rclpy",
+            f"bare_rclpy_jitter_{quantile}_ms_{tag}", f"jitter_{quantile}_over_bare_rclpy_{tag}",
+            JITTER_GOALS[quantile])
+
+
 ROWS = (
     # (label, ours, peer label, peer, ratio key, goal)
     ("offline mixed dig, samples/s", "offline_samples_per_s", "MuJoCo mj_inverse loop",
@@ -104,23 +120,13 @@ ROWS = (
     ("offline mixed dig, samples/s", "offline_samples_per_s", "Pinocchio rnea loop",
      "pinocchio_loop_samples_per_s", "offline_over_pinocchio_loop", ""),
     ("offline scaling exponent (1e3..1e6 samples)", "offline_scaling_exponent", "", None, None, "~1"),
-    ("ROS RTF, 100 Hz states", "ros_rtf_100hz", "bare rclpy", "bare_rclpy_rtf_100hz",
-     "ros_rtf_over_bare_rclpy_100hz", ">= 50"),
-    ("ROS RTF, 1 kHz states", "ros_rtf_1khz", "bare rclpy", "bare_rclpy_rtf_1khz",
-     "ros_rtf_over_bare_rclpy_1khz", ">= 5"),
+    *(_rtf_row(tag, label) for tag, label in RATES),
     ("messages/s into the bag (1 kHz)", "pipeline_msgs_per_s", "bare rclpy", "bare_rclpy_msgs_per_s",
      "pipeline_over_bare_rclpy", ">= 50% of bare"),
     ("bag messages lost (all runs)", "bag_messages_lost", "bare rclpy", "bare_rclpy_messages_lost", None, "0"),
     ("start -> first state, s", "first_state_latency_s", "bare rclpy start -> first message",
      "bare_rclpy_first_message_latency_s", "first_state_latency_over_bare_rclpy", ""),
-    ("jitter p50, ms, 100 Hz", "jitter_p50_ms_100hz", "paced bare rclpy", "bare_rclpy_jitter_p50_ms_100hz",
-     "jitter_p50_over_bare_rclpy_100hz", ""),
-    ("jitter p99, ms, 100 Hz", "jitter_p99_ms_100hz", "paced bare rclpy", "bare_rclpy_jitter_p99_ms_100hz",
-     "jitter_p99_over_bare_rclpy_100hz", "<= 1 ms"),
-    ("jitter p50, ms, 1 kHz", "jitter_p50_ms_1khz", "paced bare rclpy", "bare_rclpy_jitter_p50_ms_1khz",
-     "jitter_p50_over_bare_rclpy_1khz", ""),
-    ("jitter p99, ms, 1 kHz", "jitter_p99_ms_1khz", "paced bare rclpy", "bare_rclpy_jitter_p99_ms_1khz",
-     "jitter_p99_over_bare_rclpy_1khz", "<= 1 ms"),
+    *(_jitter_row(quantile, tag, label) for tag, label in RATES for quantile in JITTER_GOALS),
     ("simulator RSS growth, MB per sim-hour", "rss_growth_mb_per_sim_hour", "", None, None, "<= 5 MB"),
 )
 

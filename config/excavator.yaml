@@ -133,12 +133,25 @@ muck_pile:
   toe_xz_m: [11.0, 0.0]
   face_angle_rad: 0.872665       # 50 deg
   bench_height_m: 6.0
+  # A point is in the pile when it lies more than this behind the face (trajectories.FaceFrame.depth). The
+  # paper paths start and end exactly on the face; a tip recomputed from cylinder lengths lands ~1e-15 m
+  # either side, and without a tolerance eq. (4)'s friction term k_p mu N would switch on by round-off.
+  # 1 nm: far above round-off, far below any cut that matters (eq. 4's cutting term is linear in depth).
+  contact_tolerance_m: 1.0e-9
 
 digging:
   standard_duration_s: 7.5       # section 3.1
   study_durations_s: [5.0, 7.5, 10.0]
   standard_profile: medium       # the path of Figures 7-10
   sample_rate_hz: 1000.0         # rate of the path handed to inverse kinematics
+  # Upper bounds on one run, so a typo fails with one clear message instead of exhausting memory.
+  # max_duration_s: a dig pass lasts seconds (the studies use 5-10 s), so a path longer than 10 minutes is a
+  # typo; the simulator's soak tests run many runs, not one long one.
+  # max_samples: a 600 s run at sample_rate_hz is 600 001 samples; the offline run needs about 1.6 kB per
+  # sample at its peak (tracemalloc), so 1e6 samples bound one run to under 2 GB. It also caps an absurd
+  # rate_hz (a sweep or a node parameter) at any duration.
+  max_duration_s: 600.0
+  max_samples: 1000000
   # Each path leaves the face at its toe, runs under the face with depth d(s) = D sin(pi s / L) along the
   # face coordinate s in [0, L], and comes back out on the face. D follows from the full bucket:
   # b * (2 D L / pi) = capacity. deep is short and deep, shallow long and shallow, medium between.

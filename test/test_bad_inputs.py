@@ -239,6 +239,19 @@ def test_zero_negative_or_absurd_duration(duration: float) -> None:
         trajectories.paper_path(CFG, CFG.digging.standard_profile, duration)
 
 
+def test_absurd_rate_is_refused_before_sampling() -> None:
+    rate = 10.0 * CFG.digging.max_samples / CFG.digging.standard_duration_s
+    with pytest.raises(PathError, match=f"rate_hz = {rate}:.*max_samples"):
+        trajectories.paper_path(CFG, CFG.digging.standard_profile, rate_hz=rate)
+
+
+def test_path_file_longer_than_the_limit(tmp_path: Path) -> None:
+    t = [0.0, 2.0 * CFG.digging.max_duration_s]
+    path = write_path_csv(tmp_path / "long.csv", *tip_path_of(np.tile(mid_joints(), (2, 1)), t[-1]))
+    with pytest.raises(PathError, match="long.csv: duration.*max_duration_s"):
+        trajectories.load_path_file(path, CFG)
+
+
 @pytest.mark.parametrize("text, problem", [
     ("", "empty"),
     ("t,x,z,pitch\n", "at least 2"),
@@ -359,6 +372,9 @@ def test_soil_data_outside_the_physical_range(tmp_path: Path, key: str, value: f
 
 
 @pytest.mark.parametrize("key, value, problem", [
+    ("digging.max_duration_s", 1.0, "must be <= max_duration_s"),
+    ("digging.max_samples", 1, "must be >= 2"),
+    ("muck_pile.contact_tolerance_m", -1e-9, "must be >= 0"),
     ("soil.active", "clay", "must name one of the soil sets"),
     ("material.density_kg_m3", 0.0, "must be > 0"),
     ("muck_pile.face_angle_rad", 2.0, "must be in (0, pi/2)"),
@@ -448,6 +464,19 @@ def test_cli_dig_duration_contradicts_the_path_file(tmp_path: Path, out_dir: Pat
 @pytest.mark.parametrize("duration", ["0", "-0", "inf", repr(ABSURD_DURATION_S)])
 def test_cli_dig_zero_or_absurd_duration(tmp_path: Path, out_dir: Path, duration: str) -> None:
     assert_cli_refuses(tmp_path, ["dig", "--duration", duration, "--out", out_dir], "--duration", duration)
+
+
+def test_cli_dig_path_file_longer_than_the_limit(tmp_path: Path, out_dir: Path) -> None:
+    duration = 2.0 * CFG.digging.max_duration_s
+    path = write_path_csv(tmp_path / "long.csv", *tip_path_of(np.tile(mid_joints(), (2, 1)), duration))
+    assert_cli_refuses(tmp_path, ["dig", "--path", path, "--out", out_dir], "--path", "long.csv",
+                       "digging.max_duration_s")
+
+
+def test_cli_optimize_absurd_duration(tmp_path: Path, out_dir: Path) -> None:
+    duration = repr(ABSURD_DURATION_S)
+    assert_cli_refuses(tmp_path, ["optimize", "--objective", "energy", "--duration", duration, "--out", out_dir],
+                       "--duration", duration, "digging.max_duration_s")
 
 
 @pytest.mark.parametrize("old, new, named", [

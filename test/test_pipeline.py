@@ -31,25 +31,22 @@ def test_default_run_is_the_standard_dig_at_the_configured_rate(arm):
 
 def test_run_dig_agrees_with_mixed_from_cylinders(arm, medium):
     """The offline route (soil of the commanded path) and the simulator's route (soil of the tip computed
-    from the cylinder lengths) give the same run."""
+    from the cylinder lengths) give the same run, first and last samples included.
+
+    The path starts and ends on the muck-pile face, where the tip computed back from the lengths lies about
+    1e-15 m either side of it; contact is decided with muck_pile.contact_tolerance_m, so eq. (4)'s friction
+    term k_p mu N is the same on both routes there instead of depending on round-off."""
     other = pipeline.mixed_from_cylinders(arm, medium.t, medium.c, medium.cd, medium.cdd,
                                           commanded=medium.commanded, profile=medium.profile)
-    # eq. (4)'s friction term k_p mu N switches on with contact. At the entry sample the commanded tip is
-    # exactly on the face (depth 0) and the tip computed back from the cylinder lengths ~1e-15 m inside it,
-    # so there the routes differ by that one term (0.1 N for Table 2 against forces of MN): sample 0 is
-    # compared at 1e-6 relative, every later sample at 1e-9.
-    soil_set = arm.cfg.soil.sets[arm.cfg.soil.active]
-    friction = soil_set.k_p * soil_set.mu * soil_set.N_N
-    assert np.abs(other.digging_force_xz[0] - medium.digging_force_xz[0]).max() <= friction * (1 + 1e-9)
-    np.testing.assert_allclose(other.digging_force_xz[1:], medium.digging_force_xz[1:], rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(other.soil_load.friction, medium.soil_load.friction)
+    np.testing.assert_allclose(other.digging_force_xz, medium.digging_force_xz, rtol=0, atol=1e-6)
     pairs = [(name, getattr(other, name), getattr(medium, name))
              for name in ("q", "qd", "qdd", "tau", "cylinder_force", "chamber_pressure", "power", "tip_xz",
                           "cut_volume", "payload_mass", "energy")]
     pairs += [(f"pin {pin}", other.pin_force[pin], medium.pin_force[pin]) for pin in medium.pin_force]
     for name, theirs, mine in pairs:
         scale = max(np.abs(mine).max(), 1.0)
-        np.testing.assert_allclose(theirs[1:], mine[1:], rtol=0, atol=1e-9 * scale, err_msg=name)
-        np.testing.assert_allclose(theirs[0], mine[0], rtol=0, atol=1e-6 * scale, err_msg=name)
+        np.testing.assert_allclose(theirs, mine, rtol=0, atol=1e-9 * scale, err_msg=name)
     assert other.summary()["energy_J"] == pytest.approx(medium.summary()["energy_J"], rel=1e-9)
 
 

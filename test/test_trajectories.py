@@ -148,6 +148,51 @@ def test_cut_area_of_a_rectangle_in_face_coordinates(cfg):
     assert tr.cut_area(cfg, back)[-1] == pytest.approx(-1.0)
 
 
+def test_contact_needs_more_than_the_tolerance_behind_the_face(cfg):
+    """Depth counts only beyond muck_pile.contact_tolerance_m; the paper paths' end points are on the face."""
+    tol = cfg.muck_pile.contact_tolerance_m
+    assert tol > 0.0
+    d = np.array([-tol, 0.5 * tol, tol, 2.0 * tol, 0.3])
+    xz = tr.face_to_xz(cfg, np.full(d.shape, 2.0), d)
+    np.testing.assert_array_equal(tr.depth_beneath_face(cfg, xz) > 0.0, d > tol)
+    face = tr.FaceFrame.from_config(cfg)
+    for point in xz:                                 # the plain-float form (force condition) agrees
+        s_point, d_point = face.coordinates(float(point[0]), float(point[1]))
+        assert face.depth(float(point[1]), d_point) == tr.depth_beneath_face(cfg, point)
+    for profile in tr.PROFILES:
+        ends = tr.paper_path(cfg, profile, rate_hz=50.0).xz[[0, -1]]
+        np.testing.assert_array_equal(tr.depth_beneath_face(cfg, ends), 0.0)
+
+
+def test_sample_times_are_bounded_by_the_config_limits(cfg):
+    digging = cfg.digging
+    end = 2.0 + digging.standard_duration_s
+    t = tr.sample_times(cfg, 2.0, end)
+    assert (t[0], t[-1]) == (2.0, end)
+    assert t.size == tr.sample_count(digging.standard_duration_s, digging.sample_rate_hz)
+    assert tr.sample_times(cfg, 0.0, digging.max_duration_s, rate_hz=1.0).size == round(digging.max_duration_s) + 1
+    with pytest.raises(PathError, match=rf"duration = {2.0 * digging.max_duration_s} s: longer than "
+                                        rf"digging.max_duration_s = {digging.max_duration_s:g} s"):
+        tr.sample_times(cfg, 0.0, 2.0 * digging.max_duration_s)
+    too_fast = 2.0 * digging.max_samples / digging.standard_duration_s
+    with pytest.raises(PathError, match=rf"rate_hz = {too_fast}: .* more than digging.max_samples = "
+                                        rf"{digging.max_samples}"):
+        tr.sample_times(cfg, 0.0, digging.standard_duration_s, too_fast)
+    with pytest.raises(PathError, match="max_samples"):
+        tr.sample_times(cfg, 0.0, digging.standard_duration_s, 1e308)   # the product overflows to inf
+
+
+def test_resample_and_path_files_are_bounded_by_the_config_limits(cfg, tmp_path):
+    digging = cfg.digging
+    path = tr.paper_path(cfg, "medium", rate_hz=10.0)
+    with pytest.raises(PathError, match="max_samples"):
+        path.resample(2.0 * digging.max_samples / path.duration, cfg)
+    target = tmp_path / "long.csv"
+    target.write_text(f"t,x,z,pitch\n0,11,0,0\n{2.0 * digging.max_duration_s},12,0,0\n")
+    with pytest.raises(PathError, match=r"long.csv: duration .* longer than digging.max_duration_s"):
+        tr.load_path_file(target, cfg)
+
+
 def test_paper_path_rejects_bad_arguments(cfg):
     with pytest.raises(PathError, match="profile 'steep'"):
         tr.paper_path(cfg, "steep")

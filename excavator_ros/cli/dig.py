@@ -103,6 +103,9 @@ def check_dig(arm: Arm, request: DigRequest) -> pipeline.DigResult:
     inside the cylinder strokes. The result is the reference of a force run. One line naming the input
     (--path or --profile) when the path cannot be dug."""
     name, value = _input_of(request)
+    if request.duration_s is not None:
+        with reading_input("--duration", request.duration_s):
+            trajectories.check_duration(arm.cfg, request.duration_s)
     if request.path_file is not None:
         existing_file("--path", request.path_file)
     with reading_input(name, value):

@@ -5,7 +5,9 @@ Used by ``excavator dig`` / ``study`` and by the process-level tests (test/ros/)
 :class:`ProcessGraph`
     leases an unused ``ROS_DOMAIN_ID`` (:class:`DomainLease`: one ``flock``-ed file per id under
     ``$TMPDIR/excavator_ros_domains``, so parallel runs and pytest-xdist workers never share a domain),
-    sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, starts each node as
+    sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and ``FASTDDS_DEFAULT_PROFILES_FILE`` (the package's
+    config/fastdds_profiles.xml: 10 ms writer heartbeats instead of Fast DDS's 3 s, so acknowledgements of
+    reliable streams come within ~10 ms; a value already in the environment is kept), starts each node as
     ``python -m excavator_ros.nodes.<executable> --ros-args --params-file <file> [-r __ns:=...]`` with its
     stdout/stderr in ``<log_dir>/<name>.log``, waits for conditions with deadlines while watching for a
     child that died (:class:`GraphError` naming the node, its exit code and the last line of its log), and
@@ -17,14 +19,18 @@ Used by ``excavator dig`` / ``study`` and by the process-level tests (test/ros/)
     (e.g. a latched ``force_command``).
 
 :func:`run_dig`
-    one dig end to end: bag_recorder, simulator (and ik_solver) at once, then, once the recorder reports
-    (``recorder_status``) a matched publisher on every simulator stream, the run's trigger
-    (trajectory_generator, and for the force condition a latched ``force_command`` from the probe); waits
-    for ``run_status`` ``complete``, then for the recorder to have written every message the simulator
-    published and the run's latched inputs, then stops the graph. Returns a :class:`DigRun`. Parameters are written to a YAML params file (typed: floats stay floats).
+    one dig end to end, in this order: bag_recorder, simulator (``wait_for_subscribers`` 1) and, for the
+    mixed condition, ik_solver are started at once; once the recorder reports (``recorder_status``) a
+    matched publisher on every simulator stream, the optional ``before_trigger`` hook runs (the bench
+    attaches its probes there), then the run's trigger: trajectory_generator, and for the force condition
+    a latched ``force_command`` from the probe. It waits for ``run_status`` ``complete``, then for the
+    recorder to have written every message the simulator published and the run's latched inputs, then
+    stops the graph and returns a :class:`DigRun`. Parameters are written to a YAML params file (typed:
+    floats stay floats). The same start-up order serves ``excavator dig``, the tests and bench/ros_bench.py.
 """
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import json
 import os
@@ -48,10 +54,20 @@ DOMAIN_IDS = range(1, 102)
 LOCK_DIR_NAME = "excavator_ros_domains"
 POLL_S = 0.05
 NODE_EXECUTABLES = ("simulator", "trajectory_generator", "ik_solver", "bag_recorder")
+FASTDDS_PROFILES_ENV = "FASTDDS_DEFAULT_PROFILES_FILE"
+FASTDDS_PROFILES_FILE = "fastdds_profiles.xml"
 
 
 class GraphError(RuntimeError):
     """The graph failed: a node died, or a condition was not met before its deadline (one line)."""
+
+
+def dds_profile_env() -> dict[str, str]:
+    """``{FASTDDS_DEFAULT_PROFILES_FILE: path}`` of the package's config/fastdds_profiles.xml (the
+    variable's own value if set; nothing if the file is not installed)."""
+    from excavator_ros.model.config import find_data_file
+    path = find_data_file(FASTDDS_PROFILES_ENV, "config", FASTDDS_PROFILES_FILE)
+    return {FASTDDS_PROFILES_ENV: str(path)} if path.is_file() else {}
 
 
 # ------------------------------------------------------------------------------------ domain lease
@@ -110,7 +126,8 @@ class ProcessGraph:
         self.lease = DomainLease()
         self.domain_id = self.lease.domain_id
         self.env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain_id),
-                        ROS_AUTOMATIC_DISCOVERY_RANGE=DISCOVERY_RANGE, PYTHONUNBUFFERED="1")
+                        ROS_AUTOMATIC_DISCOVERY_RANGE=DISCOVERY_RANGE, PYTHONUNBUFFERED="1",
+                        **dds_profile_env())
         self.nodes: dict[str, NodeProcess] = {}
         self.exit_codes: dict[str, int] = {}
 
@@ -209,6 +226,8 @@ class Probe:
         from excavator_ros.nodes.common import make_executor
 
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = DISCOVERY_RANGE
+        for key, value in dds_profile_env().items():   # read by Fast DDS at this process's first participant
+            os.environ.setdefault(key, value)
         self._rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
@@ -281,22 +300,27 @@ class DigRun:
 
 def stream_topics_resolved(namespace: str) -> list[str]:
     """The simulator's stream topics as the recorder names them (resolved in ``namespace``)."""
-    from excavator_ros.nodes.common import SIMULATOR_STREAMS
+    from excavator_ros.io.topics import SIMULATOR_STREAMS
     prefix = namespace.rstrip("/")
     return [t if t.startswith("/") else f"{prefix}/{t}" for t in SIMULATOR_STREAMS]
 
 
 def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", profile: str = "",
             duration_s: float = 0.0, path_file: str | Path | None = None, config_file: str | Path | None = None,
-            state_rate_hz: float | None = None, real_time_factor: float = 0.0, force_command=None,
-            metadata: Mapping[str, Any] | None = None, namespace: str = "", timeout_s: float = 120.0,
-            startup_timeout_s: float = 120.0, simulator_params: Mapping[str, Any] | None = None) -> DigRun:
+            state_rate_hz: float | None = None, path_rate_hz: float | None = None, real_time_factor: float = 0.0,
+            force_command=None, metadata: Mapping[str, Any] | None = None, namespace: str = "",
+            timeout_s: float = 120.0, startup_timeout_s: float = 120.0,
+            simulator_params: Mapping[str, Any] | None = None, graph: ProcessGraph | None = None,
+            before_trigger: Callable[[ProcessGraph, Probe], None] | None = None) -> DigRun:
     """One dig through the node graph into the new bag folder ``bag`` (see module doc).
 
-    ``force_command``: for ``condition="force"``, the trajectory_msgs/JointTrajectory to publish (built
-    with :func:`excavator_ros.nodes.common.force_command_message`). ``metadata`` goes to the bag's
-    custom_data. Raises GraphError (one line) if a node dies or a deadline passes; the graph is stopped
-    and the bag closed in every case.
+    ``force_command``: for ``condition="force"``, the trajectory_msgs/JointTrajectory to publish (e.g.
+    :func:`excavator_ros.nodes.common.force_command_message`). ``path_rate_hz``: samples per second of the
+    commanded path (None: the config's). ``metadata`` goes to the bag's custom_data. ``graph``: an open
+    ProcessGraph to start the nodes in (its owner closes it; default: a new one on ``log_dir``).
+    ``before_trigger(graph, probe)`` runs once the recorder matched every simulator stream, just before the
+    trigger. Raises GraphError (one line) if a node dies or a deadline passes; the nodes are stopped and the
+    bag closed in every case.
     """
     bag = Path(bag)
     if bag.exists():
@@ -307,53 +331,60 @@ def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", p
     sim = dict(config, condition=condition, real_time_factor=float(real_time_factor), wait_for_subscribers=1,
                **({"state_rate_hz": float(state_rate_hz)} if state_rate_hz else {}), **(simulator_params or {}))
     path_params = dict(config, profile=profile or "", duration=float(duration_s or 0.0),
-                       path_file=str(path_file or ""))
-    with ProcessGraph(log_dir, namespace) as graph, Probe(graph.domain_id, namespace=namespace) as probe:
+                       path_file=str(path_file or ""), sample_rate_hz=float(path_rate_hz or 0.0))
+    resolved_ns = namespace or "/"
+    inputs = ["bucket_tip_path", "force_command" if condition == "force" else "cylinder_trajectory"]
+    with contextlib.ExitStack() as stack:
+        nodes = graph or stack.enter_context(ProcessGraph(log_dir, namespace))
+        probe = stack.enter_context(Probe(nodes.domain_id, namespace=namespace))
+        stack.callback(nodes.stop)            # also when a wait below fails: the bag is closed
         probe.subscribe("run_status")
         probe.subscribe("recorder_status")
-        graph.start("bag_recorder", {"bag_path": str(bag.absolute()), "use_sim_time": True,
+        nodes.start("bag_recorder", {"bag_path": str(bag.absolute()), "use_sim_time": True,
                                      "metadata_json": json.dumps(dict(metadata or {}))})
-        graph.start("simulator", sim)
+        nodes.start("simulator", sim)
         if condition == "mixed":
-            graph.start("ik_solver", dict(config, use_sim_time=True))
-        streams = stream_topics_resolved(namespace or "/")
-        graph.wait_until(lambda: _matched(probe.status("recorder_status"), streams), startup_timeout_s,
+            nodes.start("ik_solver", dict(config, use_sim_time=True))
+        streams = stream_topics_resolved(resolved_ns)
+        nodes.wait_until(lambda: matched(probe.status("recorder_status"), streams), startup_timeout_s,
                          "the recorder to match every simulator stream")
-        graph.start("trajectory_generator", dict(path_params, use_sim_time=True))
+        if before_trigger is not None:
+            before_trigger(nodes, probe)
+        nodes.start("trajectory_generator", dict(path_params, use_sim_time=True))
         if condition == "force":
             probe.publish("force_command", force_command)
-        status = graph.wait_until(lambda: _finished(probe.status("run_status")), timeout_s,
+        status = nodes.wait_until(lambda: finished_status(probe.status("run_status")), timeout_s,
                                   "run_status complete")
         if status["state"] == "error":
             raise GraphError(f"simulator: {status.get('error', 'run failed')}")
-        inputs = ["bucket_tip_path", "force_command" if condition == "force" else "cylinder_trajectory"]
-        graph.wait_until(lambda: _recorded_all(probe.status("recorder_status"), status, namespace or "/", inputs),
+        nodes.wait_until(lambda: recorded_all(probe.status("recorder_status"), status, resolved_ns, inputs),
                          startup_timeout_s, "the recorder to write every published message")
         recorder = probe.status("recorder_status")
-        codes = graph.stop()
+        codes = nodes.stop()
     bad = {name: code for name, code in codes.items() if code != 0}
     if bad:
         raise GraphError(f"nodes exited with non-zero codes {bad} (logs in {log_dir})")
-    return DigRun(bag, status, recorder, codes, Path(log_dir), graph.domain_id)
+    return DigRun(bag, status, recorder, codes, Path(log_dir), nodes.domain_id)
 
 
-def _matched(recorder: dict | None, topics: Sequence[str]) -> bool:
-    """The recorder has matched a publisher on each of ``topics``."""
+def matched(recorder: dict | None, topics: Sequence[str]) -> bool:
+    """The recorder (its ``recorder_status``) has matched a publisher on each of ``topics``."""
     return recorder is not None and all(recorder["matched"].get(t, 0) >= 1 for t in topics)
 
 
-def _finished(status: dict | None) -> dict | None:
-    """run_status once a run completed or the input was rejected."""
+def finished_status(status: dict | None) -> dict | None:
+    """run_status once a run completed or the input was rejected, else None."""
     done = status is not None and (status["state"] == "error" or status["state"] == "complete" and status["run"] >= 1)
     return status if done else None
 
 
-def _recorded_all(recorder: dict | None, run_status: dict, namespace: str, inputs: Sequence[str]) -> bool:
-    """Every stream message the simulator published, and the latched ``inputs`` of the run, are in the bag."""
+def recorded_all(recorder: dict | None, run_status: dict, namespace: str, inputs: Sequence[str] = ()) -> bool:
+    """Every stream message the simulator published (``run_status["published"]``), and the latched
+    ``inputs`` of the run, are in the bag (``recorder_status["counts"]``)."""
     if not recorder:
         return False
+    from excavator_ros.io.topics import SIMULATOR_STREAMS
     counts = recorder["counts"]
-    from excavator_ros.nodes.common import SIMULATOR_STREAMS
     resolved = dict(zip(SIMULATOR_STREAMS, stream_topics_resolved(namespace)))
     prefix = namespace.rstrip("/")
     return all(counts.get(resolved[t], 0) >= n for t, n in run_status["published"].items() if t in resolved) \

@@ -7,8 +7,8 @@ docs/studies.md), and writes into the new folder DIR::
     optimal_path.csv   the optimum as a path file: ``excavator dig --path DIR/optimal_path.csv``
     optimize.json      parameters, objective, the paper paths' metrics and the improvement over each
     report.md          the comparison table and the figures below
-    paths.png          the four tip paths against the muck pile
-    power.png          total power against time for the four paths
+    paths.png          the tip paths against the muck pile (paper paths that are feasible, and the optimum)
+    power.png          total power against time for the same paths
 """
 from __future__ import annotations
 
@@ -17,9 +17,11 @@ import json
 from pathlib import Path
 from typing import Any
 
+from excavator_ros.cli import report
 from excavator_ros.cli.dig import add_config_argument, load_cli_arm, positive_number
 from excavator_ros.cli.errors import CliError, make_new_dir, reading_input, require_new_dir
-from excavator_ros.model.optimize import OBJECTIVES, Evaluation, OptimisationResult
+from excavator_ros.model import trajectories
+from excavator_ros.model.optimize import OBJECTIVES, Evaluation, OptimisationResult, optimize_path
 
 PATH_FILE = "optimal_path.csv"
 DEFAULT_MAX_EVALUATIONS = 200
@@ -49,56 +51,12 @@ def result_record(result: OptimisationResult) -> dict[str, Any]:
     }
 
 
-def plot_paths(cfg, result: OptimisationResult, path: Path) -> None:
-    """The tip paths against the 50 deg muck pile (face from the toe to the bench top, then the bench)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from excavator_ros.model import trajectories
-
-    whole_face = trajectories.face_length(cfg)
-    toe = np.asarray(cfg.muck_pile.toe_xz_m)
-    top = trajectories.face_to_xz(cfg, whole_face, 0.0)
-    back = top + np.array([whole_face, 0.0])
-    pile = np.array([toe, top, back, [back[0], toe[1]]])
-    figure, axis = plt.subplots(figsize=(7.0, 5.0))
-    axis.fill(pile[:, 0], pile[:, 1], color="tan", alpha=0.5, label="muck pile")
-    for name, evaluation in _runs(result):
-        tip = evaluation.result.to_series().tip_xz
-        axis.plot(tip[:, 0], tip[:, 1], lw=2.5 if name == "optimised" else 1.2, label=name)
-    axis.set_aspect("equal")
-    axis.set_xlabel("x (m)")
-    axis.set_ylabel("z (m)")
-    axis.set_title(f"tip paths, full bucket in {result.duration:g} s")
-    axis.legend()
-    axis.grid(True, alpha=0.3)
-    figure.tight_layout()
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
-
-
-def plot_power(result: OptimisationResult, path: Path) -> None:
-    """Total cylinder power (eq. 6) against time for the paper paths and the optimum."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figure, axis = plt.subplots(figsize=(7.0, 4.0))
-    for name, evaluation in _runs(result):
-        series = evaluation.result.to_series()
-        axis.plot(series.t, series.total_power, lw=2.5 if name == "optimised" else 1.2, label=name)
-    axis.set_xlabel("t (s)")
-    axis.set_ylabel("total power (W)")
-    axis.set_title(f"power, objective: {result.objective}")
-    axis.legend()
-    axis.grid(True, alpha=0.3)
-    figure.tight_layout()
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+def plot_figures(cfg, result: OptimisationResult, out: Path) -> None:
+    """paths.png (the tip paths against the 50 deg muck pile) and power.png (total power, eq. 6, against
+    time) of the feasible paper paths and the optimum: the report's figures (cli/report.py)."""
+    runs = [(name, evaluation.result.to_series()) for name, evaluation in _runs(result)]
+    report.plot_tip_paths(cfg, runs, out / "paths.png", f"tip paths, full bucket in {result.duration:g} s")
+    report.plot_power(runs, out / "power.png", f"total power, objective: {result.objective}")
 
 
 def _runs(result: OptimisationResult) -> list[tuple[str, Evaluation]]:
@@ -135,28 +93,37 @@ def report_text(record: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def check_sampling(cfg, duration: float | None, rate_hz: float | None) -> None:
+    """``--duration`` and ``--rate-hz`` within the config's limits (trajectories.sample_times), checked
+    before the search starts: one line naming the option."""
+    if duration is not None:
+        with reading_input("--duration", duration):
+            trajectories.check_duration(cfg, duration)
+    if rate_hz is not None:
+        with reading_input("--rate-hz", rate_hz):
+            trajectories.sample_times(cfg, 0.0, cfg.digging.standard_duration_s if duration is None else duration,
+                                      rate_hz)
+
+
 def run(args: argparse.Namespace) -> int:
     """The ``excavator optimize`` handler: validate the inputs, search, write DIR."""
     from tqdm import tqdm
-
-    from excavator_ros.model.optimize import optimize_path
-    from excavator_ros.model.trajectories import save_path_file
 
     if args.max_evaluations < 1:
         raise CliError("--max-evaluations", args.max_evaluations, "must be an integer >= 1")
     out = require_new_dir("--out", args.out)
     arm = load_cli_arm(args.config)
+    check_sampling(arm.cfg, args.duration, args.rate_hz)
 
     with tqdm(total=args.max_evaluations, desc=f"optimize {args.objective}", unit="run") as bar:
         with reading_input("--duration", args.duration):
             result = optimize_path(arm, args.objective, args.duration, args.rate_hz, args.max_evaluations,
                                    callback=lambda evaluation: bar.update())
     make_new_dir("--out", out)
-    save_path_file(out / PATH_FILE, result.optimum.path)
+    trajectories.save_path_file(out / PATH_FILE, result.optimum.path)
     record = result_record(result)
     (out / "optimize.json").write_text(json.dumps(record, indent=2) + "\n")
-    plot_paths(arm.cfg, result, out / "paths.png")
-    plot_power(result, out / "power.png")
+    plot_figures(arm.cfg, result, out)
     (out / "report.md").write_text(report_text(record))
     gains = ", ".join(f"{name} {100.0 * gain:.1f} %" for name, gain in record["improvement"].items())
     print(f"optimum {OBJECTIVES[args.objective]} = {result.optimum.value:.6g} after {result.evaluations} runs; "

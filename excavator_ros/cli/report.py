@@ -41,6 +41,7 @@ from excavator_ros.cli.errors import (  # noqa: E402
     without_subject,
 )
 from excavator_ros.io import bags  # noqa: E402
+from excavator_ros.io.topics import PIN_TOPICS, STATE_TOPICS, TOPICS  # noqa: E402
 from excavator_ros.model import analysis, kinematics, trajectories  # noqa: E402
 from excavator_ros.model.analysis import RunSeries  # noqa: E402
 from excavator_ros.model.arm import Arm  # noqa: E402
@@ -325,22 +326,12 @@ def write_report(series: RunSeries, arm: Arm, out_dir: Path) -> dict[str, Any]:
 # Bag -> RunSeries
 # --------------------------------------------------------------------------------------------------
 
-#: The contract's topics the report reads (relative names; a bag may hold them under a namespace).
-STATE_TOPICS = ("joint_states", "cylinder_states", "cylinder_power", "bucket_tip", "digging_force", "bucket_load")
-PIN_TOPICS = {"A": "pin_forces/a", "B": "pin_forces/b", "C": "pin_forces/c"}
+#: The contract's topics the report reads (relative names; a bag may hold them under a namespace), and
+#: their types, from the topic table (excavator_ros.io.topics, importable without rclpy).
 PATH_TOPIC = "bucket_tip_path"
 FORCE_COMMAND_TOPIC = "force_command"
-TOPIC_TYPES = {
-    "joint_states": "sensor_msgs/msg/JointState",
-    "cylinder_states": "sensor_msgs/msg/JointState",
-    "cylinder_power": "sensor_msgs/msg/JointState",
-    "bucket_tip": "geometry_msgs/msg/PoseStamped",
-    "digging_force": "geometry_msgs/msg/WrenchStamped",
-    "bucket_load": "geometry_msgs/msg/WrenchStamped",
-    **{name: "geometry_msgs/msg/WrenchStamped" for name in PIN_TOPICS.values()},
-    PATH_TOPIC: "nav_msgs/msg/Path",
-    FORCE_COMMAND_TOPIC: "trajectory_msgs/msg/JointTrajectory",
-}
+TOPIC_TYPES = {name: TOPICS[name].msgtype
+               for name in (*STATE_TOPICS, *PIN_TOPICS.values(), PATH_TOPIC, FORCE_COMMAND_TOPIC)}
 
 
 def _bag_topics(info: bags.BagInfo, wanted: Sequence[str]) -> dict[str, str]:

@@ -264,6 +264,7 @@ class MuckPileConfig:
     toe_xz_m: XZ = _spec()
     face_angle_rad: float = _spec(_open_interval(0.0, math.pi / 2, "(0, pi/2)"))
     bench_height_m: float = _spec(_positive)
+    contact_tolerance_m: float = _spec(_non_negative)
 
 
 @dataclass(frozen=True)
@@ -279,13 +280,22 @@ class DiggingConfig:
     study_durations_s: Tuple[float, ...] = _spec(_all_positive)
     standard_profile: str = _spec()
     sample_rate_hz: float = _spec(_positive)
+    #: The longest path and the most samples one run may have (trajectories.sample_times refuses more).
+    max_duration_s: float = _spec(_positive)
+    max_samples: int = _spec(lambda v: None if v >= 2 else "must be >= 2 (a path has two ends)")
     profiles: typing.Dict[str, ProfileConfig] = _spec()
 
     def _cross_checks(self) -> list:
+        out = []
         if self.standard_profile not in self.profiles:
-            return [("standard_profile", self.standard_profile,
-                     f"must name one of the profiles: {', '.join(self.profiles)}")]
-        return []
+            out.append(("standard_profile", self.standard_profile,
+                        f"must name one of the profiles: {', '.join(self.profiles)}"))
+        limit = f"must be <= max_duration_s = {self.max_duration_s!r}"
+        if self.standard_duration_s > self.max_duration_s:
+            out.append(("standard_duration_s", self.standard_duration_s, limit))
+        out += [(f"study_durations_s[{i}]", d, limit) for i, d in enumerate(self.study_durations_s)
+                if d > self.max_duration_s]
+        return out
 
 
 @dataclass(frozen=True)
@@ -454,8 +464,10 @@ def load_config(path: Optional[os.PathLike | str] = None,
 
 
 # -------------------------------------------------------------------------------------- default paths
-def _find_data_file(env: str, subdir: str, filename: str) -> Path:
-    """Env var, else the ament share dir, else <sys.prefix>/share/<pkg>, else the source tree."""
+def find_data_file(env: str, subdir: str, filename: str) -> Path:
+    """Where the package's data file ``<subdir>/<filename>`` is: the path in the environment variable
+    ``env`` when set, else the first that exists of the ament share dir, ``<sys.prefix>/share/<pkg>`` and
+    the source tree (the source-tree path when none exists, so the caller's error names it)."""
     explicit = os.environ.get(env)
     if explicit:
         return Path(explicit)
@@ -479,9 +491,13 @@ def _find_data_file(env: str, subdir: str, filename: str) -> Path:
 
 def default_config_path() -> Path:
     """Where config/excavator.yaml is: $EXCAVATOR_ROS_CONFIG, ament share, sys.prefix share, source tree."""
-    return _find_data_file(CONFIG_ENV, "config", "excavator.yaml")
+    return find_data_file(CONFIG_ENV, "config", "excavator.yaml")
 
 
 def default_urdf_path() -> Path:
     """Where urdf/excavator.urdf is: $EXCAVATOR_ROS_URDF, ament share, sys.prefix share, source tree."""
-    return _find_data_file(URDF_ENV, "urdf", "excavator.urdf")
+    return find_data_file(URDF_ENV, "urdf", "excavator.urdf")
+
+
+#: Old private name, kept until excavator_ros/nodes/common.py calls :func:`find_data_file`.
+_find_data_file = find_data_file

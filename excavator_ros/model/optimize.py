@@ -130,11 +130,10 @@ def shaped_path(cfg, shape: PathShape, duration: float, rate_hz: float | None = 
                 name: str = "optimised") -> TipPath:
     """The candidate as a TipPath: constant tip speed, pitch linear in time, ``duration`` s long.
 
-    Raises PathError when the face length is not in (0, whole face] or the duration / rate is not positive.
+    Raises PathError when the face length is not in (0, whole face] or the duration / rate is refused by
+    :func:`trajectories.sample_times`.
     """
-    rate_hz = cfg.digging.sample_rate_hz if rate_hz is None else float(rate_hz)
-    if not (math.isfinite(duration) and duration > 0.0 and math.isfinite(rate_hz) and rate_hz > 0.0):
-        raise trajectories.PathError(f"duration = {duration}, rate_hz = {rate_hz}: must be finite and > 0")
+    t = trajectories.sample_times(cfg, 0.0, duration, rate_hz)
     whole_face = trajectories.face_length(cfg)
     if not 0.0 < shape.face_length_m <= whole_face:
         raise trajectories.PathError(f"face_length_m = {shape.face_length_m}: must be in (0, {whole_face:.3f}] "
@@ -143,7 +142,6 @@ def shaped_path(cfg, shape: PathShape, duration: float, rate_hz: float | None = 
     _, slope = depth_profile(cfg, shape, grid)
     speed = np.sqrt(1.0 + slope ** 2)                                   # |d xz / ds|: s and d are orthonormal
     arc = np.concatenate(([0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(grid))))
-    t = np.linspace(0.0, duration, trajectories.sample_count(duration, rate_hz))
     fraction = t / duration
     s = np.clip(CubicSpline(arc, grid)(fraction * arc[-1]), 0.0, shape.face_length_m)
     d, _ = depth_profile(cfg, shape, s)

@@ -27,7 +27,7 @@ Loads reported: ``digging_force_xz`` is the eq. (4) resistance acting on the buc
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
@@ -41,43 +41,32 @@ CONDITIONS = ("mixed", "force")
 
 
 @dataclass(frozen=True, eq=False)
-class DigResult:
-    """Every time series of a dig at the samples ``t`` (N,), SI units, base_link axes.
+class DigResult(conditions.MixedResult):
+    """Every time series of a dig at the samples ``t`` (N,), SI units, base_link axes: the mixed condition's
+    (:class:`conditions.MixedResult`: motion, tip, torques, cylinder forces, pressures, pins, power, energy;
+    its ``tip_force`` is the eq. (4) digging force, also named ``digging_force_xz``) plus the dig's inputs and
+    loads.
 
-    Joint arrays (N, 3) boom/stick/bucket joint; cylinder arrays (N, 3) boom/stick/bucket cylinder.
-    ``pin_force``: "A", "B", "C" -> (N, 6) wrench on the child body at its pin. ``tip_commanded_xz`` is the
-    commanded tip at ``t`` (None when no path was given), ``commanded`` the commanded path itself.
-    ``drift_m`` (force condition): achieved - commanded tip distance at the end.
+    ``tip_commanded_xz`` is the commanded tip at ``t`` (None when no path was given), ``commanded`` the
+    commanded path itself. ``bucket_load_xz`` adds the material weight to the digging force. ``drift_m``
+    (force condition): achieved - commanded tip distance at the end.
     """
 
     cfg: ExcavatorConfig
     profile: str
     condition: str
     duration_s: float
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    c: np.ndarray
-    cd: np.ndarray
-    cdd: np.ndarray
-    tau: np.ndarray
-    cylinder_force: np.ndarray
-    chamber_pressure: np.ndarray
-    pin_force: dict[str, np.ndarray]
-    tip_xz: np.ndarray
     tip_commanded_xz: np.ndarray | None
     commanded: TipPath | None
-    digging_force_xz: np.ndarray
     bucket_load_xz: np.ndarray
     cut_volume: np.ndarray
-    payload_mass: np.ndarray
-    power: np.ndarray
-    total_power: np.ndarray
-    cylinder_energy: np.ndarray
-    energy: np.ndarray
     soil_load: soil.SoilLoad
     drift_m: float | None = None
+
+    @property
+    def digging_force_xz(self) -> np.ndarray:
+        """The eq. (4) resistance on the bucket at the tip (N, 2): the mixed condition's tip force."""
+        return self.tip_force
 
     def to_series(self) -> analysis.RunSeries:
         """The run as an :class:`analysis.RunSeries` (what a bag of the same run gives)."""
@@ -102,13 +91,18 @@ def _arm(cfg_or_arm: ExcavatorConfig | Arm) -> Arm:
 def dig_path(cfg: ExcavatorConfig, profile: str = "medium", duration: float | None = None,
              path: TipPath | str | os.PathLike | None = None, rate_hz: float | None = None) -> TipPath:
     """The commanded tip path of a dig: the paper path ``profile``, or ``path`` (a TipPath or a path file)
-    resampled at ``rate_hz`` when given. A ``duration`` that contradicts the user path is refused."""
+    resampled at ``rate_hz`` when given. A ``duration`` that contradicts the user path is refused; every
+    path is bounded by digging.max_duration_s and digging.max_samples (trajectories.sample_times)."""
     if path is None:
         return trajectories.paper_path(cfg, profile, duration, rate_hz)
-    tip_path = path if isinstance(path, TipPath) else trajectories.load_path_file(path)
+    if isinstance(path, TipPath):
+        tip_path = path
+        trajectories.check_limits(cfg, tip_path, f"path {tip_path.name!r}")
+    else:
+        tip_path = trajectories.load_path_file(path, cfg)
     if duration is not None and not np.isclose(duration, tip_path.duration, rtol=1e-9, atol=0.0):
         raise PathError(f"duration = {duration}: the path {tip_path.name!r} lasts {tip_path.duration} s")
-    return tip_path if rate_hz is None else tip_path.resample(rate_hz)
+    return tip_path if rate_hz is None else tip_path.resample(rate_hz, cfg)
 
 
 def _commanded_at(commanded: TipPath, t: np.ndarray) -> np.ndarray:
@@ -125,15 +119,10 @@ def _result(arm: Arm, mixed: conditions.MixedResult, load: soil.SoilLoad, comman
     weight[:, 1] = -arm.cfg.gravity_m_s2 * load.payload_mass
     tip_commanded = None if commanded is None else _commanded_at(commanded, mixed.t)
     duration = commanded.duration if commanded is not None else float(mixed.t[-1] - mixed.t[0])
-    return DigResult(
-        cfg=arm.cfg, profile=profile, condition=condition, duration_s=duration,
-        t=mixed.t, q=mixed.q, qd=mixed.qd, qdd=mixed.qdd, c=mixed.c, cd=mixed.cd, cdd=mixed.cdd, tau=mixed.tau,
-        cylinder_force=mixed.cylinder_force, chamber_pressure=mixed.chamber_pressure, pin_force=mixed.pin_force,
-        tip_xz=mixed.tip_xz, tip_commanded_xz=tip_commanded, commanded=commanded,
-        digging_force_xz=load.force_xz, bucket_load_xz=load.force_xz + weight,
-        cut_volume=load.cut_volume, payload_mass=load.payload_mass,
-        power=mixed.power, total_power=mixed.total_power, cylinder_energy=mixed.cylinder_energy,
-        energy=mixed.energy, soil_load=load, drift_m=drift_m)
+    return DigResult(**{f.name: getattr(mixed, f.name) for f in fields(mixed)},
+                     cfg=arm.cfg, profile=profile, condition=condition, duration_s=duration,
+                     tip_commanded_xz=tip_commanded, commanded=commanded, bucket_load_xz=load.force_xz + weight,
+                     cut_volume=load.cut_volume, soil_load=load, drift_m=drift_m)
 
 
 def mixed_from_cylinders(arm: Arm, t, c, cd, cdd, *, commanded: TipPath | None = None, profile: str = "custom",

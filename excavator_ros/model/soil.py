@@ -6,7 +6,9 @@ Eq. (4) (Alekseeva et al. 1985, as printed in the paper)::
               `cutting'   `friction'  `filling'
 
 * ``h``: current cut thickness = depth of the tip beneath the muck-pile face, normal to the face
-  (``trajectories.depth_beneath_face``; 0 outside the pile). The tip is *in the pile* when ``h > 0``.
+  (``trajectories.depth_beneath_face``; 0 outside the pile). The tip is *in the pile* when ``h > 0``, i.e.
+  more than ``muck_pile.contact_tolerance_m`` (1e-9 m) behind the face, so contact (and with it the
+  friction term) does not depend on round-off for a tip that lies on the face.
 * ``V_s``: volume cut so far = ``b`` x the area between the face and the tip path travelled so far
   (``trajectories.cut_area``, a trapezoid of ``h ds`` along the face). Material already cut stays cut:
   ``V_s`` is the running maximum of that area times ``b``, so it never decreases (a path that backs

@@ -17,6 +17,19 @@ The paper's paths (Figures 7 and 11)
     ``k = pi D / L``, and ``s(t)`` solves ``S(s) = S(L) t / T`` by Newton's method (vectorised).
     The bucket angle ``phi = theta1 + theta2 + theta3`` turns linearly with the path fraction ``t / T``.
 
+Limits
+    Every sampled path is bounded by config ``digging.max_duration_s`` (a dig pass lasts seconds; a longer
+    path is a typo) and ``digging.max_samples`` (an absurd rate would exhaust memory):
+    :func:`sample_times` is the one place equally spaced samples are made, and :func:`check_limits` bounds a
+    path read from a file, so a bad duration or rate is a PathError naming it and the limit, never a
+    MemoryError.
+
+Contact
+    A point is *inside* the pile when it lies more than ``muck_pile.contact_tolerance_m`` (1e-9 m) behind the
+    face (and between the ground at the toe and the bench top). The paper paths start and end exactly on
+    the face; with the tolerance, a tip recomputed from the cylinder lengths (round-off ~1e-15 m) is on the
+    face too, so whether eq. (4)'s friction term is on does not depend on round-off.
+
 The one derivative rule
     ``TipPath.derivatives()`` differentiates the *sampled* path with a not-a-knot cubic spline in time, so a
     path that crossed the ROS graph as a nav_msgs/Path gives the same velocities and accelerations as the
@@ -35,6 +48,8 @@ import numpy as np
 import yaml
 from scipy.interpolate import CubicSpline
 from scipy.special import ellipeinc
+
+from excavator_ros.model.config import load_config
 
 PATH_FIELDS = ("t", "x", "z", "pitch")
 PROFILES = ("deep", "medium", "shallow")
@@ -78,20 +93,22 @@ def face_to_xz(cfg, s: np.ndarray, d: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class FaceFrame:
-    """The muck-pile face as plain floats: toe, along-face unit vector u, inward normal n, bench top z; its
-    formulas take columns (arrays, or plain floats for the force condition's time stepper)."""
+    """The muck-pile face as plain floats: toe, along-face unit vector u, inward normal n, bench top z, contact
+    tolerance; its formulas take columns (arrays, or plain floats for the force condition's time stepper)."""
 
     toe_x: float
     toe_z: float
     u: tuple[float, float]
     n: tuple[float, float]
     top_z: float
+    contact_tolerance: float
 
     @classmethod
     def from_config(cls, cfg) -> "FaceFrame":
         toe, u, n = face_axes(cfg)
+        pile = cfg.muck_pile
         return cls(float(toe[0]), float(toe[1]), (float(u[0]), float(u[1])), (float(n[0]), float(n[1])),
-                   float(toe[1]) + cfg.muck_pile.bench_height_m)
+                   float(toe[1]) + pile.bench_height_m, pile.contact_tolerance_m)
 
     def coordinates(self, x, z):
         """Face coordinates (s along the face, d inward) of base_link (x, z)."""
@@ -99,11 +116,12 @@ class FaceFrame:
         return rx * self.u[0] + rz * self.u[1], rx * self.n[0] + rz * self.n[1]
 
     def depth(self, z, d):
-        """Depth beneath the face of a point at height z and inward coordinate d; 0 outside the pile (behind
-        the face, above the ground at the toe and below the bench top is inside)."""
+        """Depth beneath the face of a point at height z and inward coordinate d; 0 outside the pile (more
+        than the contact tolerance behind the face, above the ground at the toe and below the bench top is
+        inside; module docstring)."""
         if isinstance(d, float):
-            return d if d > 0.0 and self.toe_z <= z <= self.top_z else 0.0
-        return np.where((d > 0.0) & (z >= self.toe_z) & (z <= self.top_z), d, 0.0)
+            return d if d > self.contact_tolerance and self.toe_z <= z <= self.top_z else 0.0
+        return np.where((d > self.contact_tolerance) & (z >= self.toe_z) & (z <= self.top_z), d, 0.0)
 
 
 def xz_to_face(cfg, xz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -115,7 +133,8 @@ def xz_to_face(cfg, xz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def depth_beneath_face(cfg, xz: np.ndarray) -> np.ndarray:
     """Depth of each point beneath the face, normal to it (m); 0 outside the pile.
 
-    Inside the pile means: behind the face (``d > 0``), above the ground at the toe and below the bench top.
+    Inside the pile means: behind the face by more than ``muck_pile.contact_tolerance_m``, above the ground
+    at the toe and below the bench top.
     """
     xz = np.asarray(xz, dtype=float)
     face = FaceFrame.from_config(cfg)
@@ -218,11 +237,10 @@ class TipPath:
         returned read-only)."""
         return self._derivatives
 
-    def resample(self, rate_hz: float) -> "TipPath":
-        """The same path (spline rule) at ``round(duration * rate_hz) + 1`` equally spaced samples."""
-        if not (math.isfinite(rate_hz) and rate_hz > 0.0):
-            raise PathError(f"rate_hz = {rate_hz}: must be a finite number > 0")
-        t = np.linspace(self.t[0], self.t[-1], sample_count(self.duration, rate_hz))
+    def resample(self, rate_hz: float, cfg=None) -> "TipPath":
+        """The same path (spline rule) at ``round(duration * rate_hz) + 1`` equally spaced samples, within the
+        limits of ``cfg`` (default: the default config; :func:`sample_times`)."""
+        t = sample_times(_or_default(cfg), float(self.t[0]), float(self.t[-1]), rate_hz)
         values = self._spline(t)
         return TipPath(t, values[:, :2], values[:, 2], name=self.name)
 
@@ -230,6 +248,51 @@ class TipPath:
 def sample_count(duration: float, rate_hz: float) -> int:
     """Samples of a run including both ends: ``round(duration * rate) + 1`` (at least 2)."""
     return max(int(round(duration * rate_hz)) + 1, 2)
+
+
+def _or_default(cfg):
+    """``cfg``, or the default config when None (for the functions whose config is optional)."""
+    return load_config() if cfg is None else cfg
+
+
+def check_duration(cfg, duration: float, name: str = "duration") -> float:
+    """``duration`` (s) as a float; PathError naming ``name`` unless it is finite, > 0 and at most
+    ``digging.max_duration_s``."""
+    duration = float(duration)
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise PathError(f"{name} = {duration}: must be a finite number of seconds > 0")
+    limit = cfg.digging.max_duration_s
+    if duration > limit:
+        raise PathError(f"{name} = {duration} s: longer than digging.max_duration_s = {limit:g} s "
+                        "(a dig pass lasts seconds)")
+    return duration
+
+
+def _check_sample_total(cfg, samples: float, what: str) -> None:
+    """PathError naming ``what`` when ``samples`` exceeds ``digging.max_samples``."""
+    cap = cfg.digging.max_samples
+    if not samples <= cap:
+        raise PathError(f"{what}: {samples:.6g} samples: more than digging.max_samples = {cap}")
+
+
+def sample_times(cfg, start: float, end: float, rate_hz: float | None = None) -> np.ndarray:
+    """Equally spaced times from ``start`` to ``end`` (both included) at ``rate_hz`` (default
+    digging.sample_rate_hz), :func:`sample_count` of them. PathError naming the input unless the duration
+    ``end - start`` passes :func:`check_duration`, the rate is finite and > 0 and the samples are at most
+    ``digging.max_samples``."""
+    duration = check_duration(cfg, end - start)
+    rate_hz = cfg.digging.sample_rate_hz if rate_hz is None else float(rate_hz)
+    if not (math.isfinite(rate_hz) and rate_hz > 0.0):
+        raise PathError(f"rate_hz = {rate_hz}: must be a finite number > 0")
+    _check_sample_total(cfg, duration * rate_hz + 1.0, f"rate_hz = {rate_hz}: {duration} s at {rate_hz} Hz")
+    return np.linspace(start, end, sample_count(duration, rate_hz))
+
+
+def check_limits(cfg, tip_path: "TipPath", source: str = "path") -> None:
+    """PathError naming ``source`` when a given path is longer than ``digging.max_duration_s`` or has more
+    than ``digging.max_samples`` samples."""
+    check_duration(cfg, tip_path.duration, f"{source}: duration t[-1] - t[0]")
+    _check_sample_total(cfg, tip_path.t.size, f"{source}: {tip_path.t.size} points")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -281,19 +344,14 @@ def _face_coordinate_at(arc: np.ndarray, length: float, depth: float) -> np.ndar
 def paper_path(cfg, profile: str, duration: float | None = None, rate_hz: float | None = None) -> TipPath:
     """The deep/medium/shallow path of section 3.1, sampled at ``rate_hz`` (default digging.sample_rate_hz).
 
-    ``duration`` defaults to digging.standard_duration_s (7.5 s). ``TipPath.analytic`` holds the exact
-    derivatives.
+    ``duration`` defaults to digging.standard_duration_s (7.5 s); duration and rate are bounded by
+    :func:`sample_times`. ``TipPath.analytic`` holds the exact derivatives.
     """
     duration = cfg.digging.standard_duration_s if duration is None else float(duration)
-    rate_hz = cfg.digging.sample_rate_hz if rate_hz is None else float(rate_hz)
-    if not (math.isfinite(duration) and duration > 0.0):
-        raise PathError(f"duration = {duration}: must be a finite number of seconds > 0")
-    if not (math.isfinite(rate_hz) and rate_hz > 0.0):
-        raise PathError(f"rate_hz = {rate_hz}: must be a finite number > 0")
+    t = sample_times(cfg, 0.0, duration, rate_hz)
     length, depth = profile_shape(cfg, profile)
     spec = cfg.digging.profiles[profile]
 
-    t = np.linspace(0.0, duration, sample_count(duration, rate_hz))
     fraction = t / duration
     total_arc = float(_arc_length(np.array(length), length, depth))
     speed = total_arc / duration
@@ -401,8 +459,9 @@ def _columns_from_yaml(source: str, text: str) -> dict[str, list[float]]:
                     "or a list of points")
 
 
-def load_path_file(path: str | Path) -> TipPath:
-    """Read a user tip path: CSV (header t,x,z,pitch) or YAML (.yaml/.yml: lists or a list of points)."""
+def load_path_file(path: str | Path, cfg=None) -> TipPath:
+    """Read a user tip path: CSV (header t,x,z,pitch) or YAML (.yaml/.yml: lists or a list of points),
+    within the limits of ``cfg`` (:func:`check_limits`; None: the default config)."""
     path = Path(path)
     source = str(path)
     try:
@@ -415,7 +474,9 @@ def load_path_file(path: str | Path) -> TipPath:
     xz = np.column_stack((columns["x"], columns["z"])) if t.size else np.zeros((0, 2))
     phi = np.array(columns["pitch"])
     check_samples(source, t, xz, phi)
-    return TipPath(t, xz, phi, name=path.stem)
+    tip_path = TipPath(t, xz, phi, name=path.stem)
+    check_limits(_or_default(cfg), tip_path, source)
+    return tip_path
 
 
 def save_path_file(path: str | Path, tip_path: TipPath, overwrite: bool = False) -> None:

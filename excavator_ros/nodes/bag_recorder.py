@@ -43,7 +43,7 @@ from excavator_ros.nodes.common import (
     final_log,
     json_status,
     node_defaults,
-    run_node,
+    node_main,
 )
 
 NODE_NAME = "bag_recorder"
@@ -143,8 +143,7 @@ class BagRecorder(Node):
         super().destroy_node()
 
 
-def main(args=None) -> int:
-    return run_node(NODE_NAME, __doc__, PARAMS, BagRecorder, args)
+main = node_main(NODE_NAME, __doc__, PARAMS, BagRecorder)
 
 
 if __name__ == "__main__":

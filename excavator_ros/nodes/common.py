@@ -1,13 +1,12 @@
 """What every excavator_ros node shares: topic table and QoS, parameters, message builders and
 validators, the executor and the ``main()`` shape.
 
-Topics (docs/architecture.md, docs/topics.md) are relative names, so ``--ros-args -r __ns:=/ex1`` moves the
-whole graph; only ``/clock`` is absolute. QoS: every publisher is reliable (never best effort); latched
-topics are ``transient_local`` depth 1 and must be probed with transient_local subscriptions; streams are
-``keep_all`` so a slow subscriber back-pressures the publisher instead of losing samples.
-
-Poses carry the bucket angle ``phi = theta1 + theta2 + theta3`` as a rotation by ``phi`` about
-``(0, -1, 0)`` (contract, "Conventions"): quaternion ``[x, y, z, w] = [0, -sin(phi/2), 0, cos(phi/2)]``.
+The topic table, the pose convention (bucket angle as a rotation about ``(0, -1, 0)``) and
+:class:`MessageError` live in the rclpy-free :mod:`excavator_ros.io.topics` and are re-exported here;
+this module adds the rclpy QoS profiles (:attr:`TopicSpec.qos`). Every publisher is reliable (never best
+effort); latched topics are ``transient_local`` depth 1 and must be probed with transient_local
+subscriptions; streams are ``keep_all`` so a slow subscriber back-pressures the publisher instead of
+losing samples.
 
 Validators turn a received message into float64 arrays or raise :class:`MessageError` (a ValueError) whose
 message names the topic, the field and the offending index/value, e.g.
@@ -20,10 +19,10 @@ import argparse
 import json
 import math
 import sys
+import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from functools import cached_property
-from importlib import import_module
 
 import numpy as np
 import rclpy
@@ -36,86 +35,53 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from excavator_ros.io.bags import qos_profile as bag_qos_profile
+from excavator_ros.io import topics
+from excavator_ros.io.topics import (  # noqa: F401  (re-exported: the nodes' and tests' names)
+    PIN_TOPICS,
+    POWER_TOTAL,
+    QUATERNION_NORM_TOLERANCE,
+    RECORDED_BY_DEFAULT,
+    SIMULATOR_STREAMS,
+    STATE_TOPICS,
+    MessageError,
+    first_bad,
+    pitch_quaternion,
+    quaternion_pitch,
+)
 from excavator_ros.model import config as model_config
 from excavator_ros.model.arm import PLANAR_TOLERANCE, Arm
 from excavator_ros.model.trajectories import TipPath, check_samples
 
 BASE_FRAME = "base_link"
-#: |q| may differ from 1 by this much (float32 round trips of a foreign publisher), beyond: rejected.
-QUATERNION_NORM_TOLERANCE = 1e-6
 #: Longest wait (s) of one executor turn: how late SIGINT is noticed (see :func:`spin`).
 SPIN_WAKE_S = 0.1
 
-LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STREAM_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+
+def ros_qos(policy: topics.QosPolicy) -> QoSProfile:
+    """The rclpy QoSProfile of a :class:`excavator_ros.io.topics.QosPolicy`."""
+    return QoSProfile(depth=policy.depth, history=HistoryPolicy[policy.history],
+                      reliability=ReliabilityPolicy[policy.reliability],
+                      durability=DurabilityPolicy[policy.durability])
 
 
-class MessageError(ValueError):
-    """A received message that is rejected; the message names topic, field, index and value."""
+LATCHED_QOS = ros_qos(topics.LATCHED)
+STREAM_QOS = ros_qos(topics.STREAM)
 
 
 class SetupError(ValueError):
     """A node cannot start (bad parameter, unreadable file); logged as one line, exit code 1."""
 
 
-# ------------------------------------------------------------------------------------------- topics
 @dataclass(frozen=True)
-class TopicSpec:
-    """One row of the contract's topic table."""
-
-    name: str
-    msgtype: str        # "sensor_msgs/msg/JointState"
-    latched: bool
-
-    @cached_property
-    def msg_class(self) -> type:
-        package, _, name = self.msgtype.split("/")
-        return getattr(import_module(f"{package}.msg"), name)
+class TopicSpec(topics.TopicSpec):
+    """A row of the topic table with its rclpy QoS profile."""
 
     @property
     def qos(self) -> QoSProfile:
         return LATCHED_QOS if self.latched else STREAM_QOS
 
-    @property
-    def bag_qos(self):
-        """The same QoS as a rosbags record (stored with the topic in a bag)."""
-        qos = self.qos
-        return bag_qos_profile(qos.history.name, qos.depth, qos.reliability.name, qos.durability.name)
 
-
-def _topics(*rows: tuple[str, str, bool]) -> dict[str, TopicSpec]:
-    return {name: TopicSpec(name, msgtype, latched) for name, msgtype, latched in rows}
-
-
-TOPICS: dict[str, TopicSpec] = _topics(
-    ("robot_description", "std_msgs/msg/String", True),
-    ("bucket_tip_path", "nav_msgs/msg/Path", True),
-    ("cylinder_trajectory", "trajectory_msgs/msg/JointTrajectory", True),
-    ("force_command", "trajectory_msgs/msg/JointTrajectory", True),
-    ("/clock", "rosgraph_msgs/msg/Clock", False),
-    ("joint_states", "sensor_msgs/msg/JointState", False),
-    ("cylinder_states", "sensor_msgs/msg/JointState", False),
-    ("cylinder_power", "sensor_msgs/msg/JointState", False),
-    ("bucket_tip", "geometry_msgs/msg/PoseStamped", False),
-    ("digging_force", "geometry_msgs/msg/WrenchStamped", False),
-    ("bucket_load", "geometry_msgs/msg/WrenchStamped", False),
-    ("pin_forces/a", "geometry_msgs/msg/WrenchStamped", False),
-    ("pin_forces/b", "geometry_msgs/msg/WrenchStamped", False),
-    ("pin_forces/c", "geometry_msgs/msg/WrenchStamped", False),
-    ("run_status", "std_msgs/msg/String", True),
-    ("recorder_status", "std_msgs/msg/String", True),
-)
-#: The per-sample streams of the simulator (each sample publishes one message on each, /clock first).
-SIMULATOR_STREAMS = ("/clock", "joint_states", "cylinder_states", "cylinder_power", "bucket_tip",
-                     "digging_force", "bucket_load", "pin_forces/a", "pin_forces/b", "pin_forces/c")
-#: What bag_recorder records unless its ``topics`` parameter says otherwise.
-RECORDED_BY_DEFAULT = ("robot_description", "bucket_tip_path", "cylinder_trajectory", "force_command",
-                       "run_status", *SIMULATOR_STREAMS)
-#: Name of the total channel of cylinder_power (after the cylinder names).
-POWER_TOTAL = "total"
+TOPICS: dict[str, TopicSpec] = {name: TopicSpec(s.name, s.msgtype, s.latched) for name, s in topics.TOPICS.items()}
 
 
 # --------------------------------------------------------------------------------------- parameters
@@ -125,7 +91,7 @@ NODES_CONFIG_ENV = "EXCAVATOR_ROS_NODES_CONFIG"
 def nodes_config_path():
     """Where config/nodes.yaml is: $EXCAVATOR_ROS_NODES_CONFIG, ament share, sys.prefix share, source tree
     (the search of config/excavator.yaml)."""
-    return model_config._find_data_file(NODES_CONFIG_ENV, "config", "nodes.yaml")
+    return model_config.find_data_file(NODES_CONFIG_ENV, "config", "nodes.yaml")
 
 
 def node_defaults(node_name: str) -> dict[str, object]:
@@ -153,6 +119,16 @@ class Param:
         elif self.range is not None and isinstance(self.default, int):
             desc.integer_range = [IntegerRange(from_value=int(self.range[0]), to_value=int(self.range[1]), step=1)]
         return desc
+
+
+def model_params(defaults: dict[str, object], urdf_file: bool = True) -> tuple[Param, ...]:
+    """The parameters naming a node's model files: ``config_file`` (and ``urdf_file``), defaults from
+    ``defaults`` (the node's section of config/nodes.yaml)."""
+    params = (Param("config_file", defaults["config_file"], "excavator.yaml to use; empty: the installed one."),)
+    if urdf_file:
+        params += (Param("urdf_file", defaults["urdf_file"], "URDF file of the rigid bodies; empty: generated "
+                         "from the config."),)
+    return params
 
 
 def declare(node: Node, params: Sequence[Param]) -> dict[str, object]:
@@ -194,33 +170,16 @@ def seconds(stamp: TimeMsg | DurationMsg) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-# ------------------------------------------------------------------------------------ orientation
-def pitch_quaternion(phi: np.ndarray) -> np.ndarray:
-    """(..., 4) quaternions [x, y, z, w] of a rotation by ``phi`` about (0, -1, 0)."""
-    phi = np.asarray(phi, dtype=np.float64)
-    q = np.zeros(phi.shape + (4,))
-    q[..., 1] = -np.sin(phi / 2.0)
-    q[..., 3] = np.cos(phi / 2.0)
-    return q
-
-
-def quaternion_pitch(q: np.ndarray, field: str) -> np.ndarray:
-    """Bucket angle of (N, 4) quaternions [x, y, z, w]; MessageError naming ``field[i]`` if one is not a
-    unit rotation about the y axis."""
-    q = np.asarray(q, dtype=np.float64).reshape(-1, 4)
-    _first_bad(field, "orientation", q, np.all(np.isfinite(q), axis=1), "must be finite")
-    _first_bad(field, "orientation", q, np.abs(np.linalg.norm(q, axis=1) - 1.0) <= QUATERNION_NORM_TOLERANCE,
-               "must be a unit quaternion")
-    _first_bad(field, "orientation", q, np.max(np.abs(q[:, [0, 2]]), axis=1) <= PLANAR_TOLERANCE,
-               "must be a rotation about the y axis (the arm is planar)")
-    return -2.0 * np.arctan2(q[:, 1], q[:, 3])
-
-
-def _first_bad(field: str, what: str, values: np.ndarray, ok: np.ndarray, problem: str) -> None:
-    bad = np.flatnonzero(~ok)
-    if bad.size:
-        i = bad[0]
-        raise MessageError(f"{field}[{i}].{what} = {np.array2string(values[i], precision=6)}: {problem}")
+def wait_until(deadline: float, stop: threading.Event, spin_s: float) -> bool:
+    """Wait until ``time.perf_counter()`` reaches ``deadline``: sleep (``stop.wait``, so an abort is seen at
+    once) until ``spin_s`` before it, then busy-wait the rest (a sleep wakes up late by up to the
+    scheduler's latency; the busy-wait does not). True if ``stop`` was set instead."""
+    sleep_s = deadline - spin_s - time.perf_counter()
+    if sleep_s > 0.0 and stop.wait(sleep_s):
+        return True
+    while time.perf_counter() < deadline:
+        pass
+    return stop.is_set()
 
 
 # ------------------------------------------------------------------------------------- validators
@@ -296,8 +255,8 @@ def path_to_tip_path(topic: str, msg) -> TipPath:
                    dtype=np.float64).reshape(-1, 3)
     quat = np.array([(p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z, p.pose.orientation.w)
                      for p in poses], dtype=np.float64).reshape(-1, 4)
-    _first_bad(f"{topic}.poses", "pose.position", xyz, np.all(np.isfinite(xyz), axis=1), "must be finite")
-    _first_bad(f"{topic}.poses", "pose.position", xyz, np.abs(xyz[:, 1]) <= PLANAR_TOLERANCE,
+    first_bad(f"{topic}.poses", "pose.position", xyz, np.all(np.isfinite(xyz), axis=1), "must be finite")
+    first_bad(f"{topic}.poses", "pose.position", xyz, np.abs(xyz[:, 1]) <= PLANAR_TOLERANCE,
                "y must be 0 (the arm moves in the x-z plane)")
     phi = quaternion_pitch(quat, f"{topic}.poses")
     xz = xyz[:, [0, 2]]
@@ -426,6 +385,14 @@ def spin(node: Node, executor=None) -> None:
             executor.spin_once(timeout_sec=SPIN_WAKE_S)
     finally:
         executor.remove_node(node)
+
+
+def node_main(prog: str, description: str, params: Sequence[Param],
+              factory: Callable[[], Node]) -> Callable[[Sequence[str] | None], int]:
+    """The ``main(args=None) -> int`` entry point of a node executable (see :func:`run_node`)."""
+    def main(args: Sequence[str] | None = None) -> int:
+        return run_node(prog, description, params, factory, args)
+    return main
 
 
 def run_node(prog: str, description: str, params: Sequence[Param], factory: Callable[[], Node],

@@ -26,16 +26,16 @@ from excavator_ros.nodes.common import (
     declare,
     joint_trajectory_message,
     load_arm,
+    model_params,
     node_defaults,
+    node_main,
     path_to_tip_path,
-    run_node,
 )
 
 NODE_NAME = "ik_solver"
 DEFAULTS = node_defaults(NODE_NAME)
 PARAMS = (
-    Param("config_file", DEFAULTS["config_file"], "excavator.yaml to use; empty: the installed one."),
-    Param("urdf_file", DEFAULTS["urdf_file"], "URDF file of the rigid bodies; empty: generated from the config."),
+    *model_params(DEFAULTS),
 )
 
 
@@ -70,8 +70,7 @@ class IkSolver(Node):
                                f"{motion.t[-1] - motion.t[0]:.3f} s")
 
 
-def main(args=None) -> int:
-    return run_node(NODE_NAME, __doc__, PARAMS, IkSolver, args)
+main = node_main(NODE_NAME, __doc__, PARAMS, IkSolver)
 
 
 if __name__ == "__main__":

@@ -48,15 +48,16 @@ run that starts clears ``error``.
 """
 from __future__ import annotations
 
+import array
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from scipy.interpolate import interp1d
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -65,6 +66,7 @@ from excavator_ros.model.kinematics import ReachError
 from excavator_ros.model.trajectories import sample_count, spline
 from excavator_ros.nodes.common import (
     BASE_FRAME,
+    PIN_TOPICS,
     POWER_TOTAL,
     SIMULATOR_STREAMS,
     TOPICS,
@@ -73,22 +75,22 @@ from excavator_ros.nodes.common import (
     final_log,
     json_status,
     load_arm,
+    model_params,
     node_defaults,
+    node_main,
     pitch_quaternion,
-    run_node,
     split_ns,
     trajectory_arrays,
+    wait_until,
 )
 
 NODE_NAME = "simulator"
 DEFAULTS = node_defaults(NODE_NAME)
 CONDITION_INPUTS = {"mixed": "cylinder_trajectory", "force": "force_command"}
-PIN_TOPICS = {"A": "pin_forces/a", "B": "pin_forces/b", "C": "pin_forces/c"}
 #: Topics whose acknowledgements bound the in-flight window (see Simulator._wait_acked).
 ACKED_STREAMS = tuple(t for t in SIMULATOR_STREAMS if t != "/clock")
 PARAMS = (
-    Param("config_file", DEFAULTS["config_file"], "excavator.yaml to use; empty: the installed one."),
-    Param("urdf_file", DEFAULTS["urdf_file"], "URDF file of the rigid bodies; empty: generated from the config."),
+    *model_params(DEFAULTS),
     Param("robot_description", DEFAULTS["robot_description"], "URDF text instead of urdf_file."),
     Param("condition", DEFAULTS["condition"], "mixed: follow cylinder_trajectory; force: integrate "
           "force_command.", choices=tuple(CONDITION_INPUTS)),
@@ -98,6 +100,8 @@ PARAMS = (
           "(largest RK4 step = 1/physics_rate_hz).", range=(1.0, 1.0e6)),
     Param("real_time_factor", DEFAULTS["real_time_factor"], "Sim seconds per wall second; 0.0: as fast as the "
           "subscribers take it.", range=(0.0, 1.0e3)),
+    Param("spin_wait_s", DEFAULTS["spin_wait_s"], "Real-time pacing: sleep until this long before each "
+          "sample's wall-clock deadline, then busy-wait the rest (s).", range=(0.0, 1.0)),
     Param("wait_for_subscribers", DEFAULTS["wait_for_subscribers"], "Stream a run only once every state topic "
           "has this many matched subscribers.", range=(0, 1000)),
     Param("subscriber_timeout_s", DEFAULTS["subscriber_timeout_s"], "Longest wait for those subscribers (s).",
@@ -110,60 +114,103 @@ PARAMS = (
 
 
 class RunStream:
-    """The messages of one computed run, filled sample by sample from arrays converted once."""
+    """The messages of one computed run, refilled sample by sample from flat float64 columns.
+
+    One message per topic is built once (:func:`_templates`) and only its stamp and numbers change per
+    sample. Each column is one flat ``array.array("d")`` of the (N, k) values converted once: row ``i`` is
+    the slice ``[k i, k (i + 1))``, which a JointState float64[] field takes as is (no per-sample
+    conversion), and the run costs 8 bytes per number (not a Python float object each).
+    """
 
     def __init__(self, arm, result: pipeline.DigResult, start_time: float) -> None:
         self.t = start_time + (result.t - result.t[0])
         self.sec, self.nsec = split_ns(self.t)
-        n = result.t.size
-        zeros = np.zeros(n)
-        rotation = kinematics.transforms(arm, result.q)[..., :3, :3]          # (N, 3 bodies, 3, 3)
-        self.rows = {
-            "joint_states": (result.q.tolist(), result.qd.tolist(), result.tau.tolist()),
-            "cylinder_states": (result.c.tolist(), result.cd.tolist(), result.cylinder_force.tolist()),
-            "cylinder_power": (np.column_stack((result.cylinder_energy, result.energy)).tolist(), None,
-                               np.column_stack((result.power, result.total_power)).tolist()),
-            "bucket_tip": (np.column_stack((result.tip_xz[:, 0], zeros, result.tip_xz[:, 1])).tolist(),
-                           pitch_quaternion(result.q.sum(axis=-1)).tolist()),
-            "digging_force": _wrench_rows(result.digging_force_xz),
-            "bucket_load": _wrench_rows(result.bucket_load_xz),
+        self.size = result.t.size
+        self.messages = _templates(arm)
+        m = self.messages
+        fills = {
+            "joint_states": _joint_fill(m["joint_states"], result.q, result.qd, result.tau),
+            "cylinder_states": _joint_fill(m["cylinder_states"], result.c, result.cd, result.cylinder_force),
+            "cylinder_power": _joint_fill(m["cylinder_power"], np.column_stack((result.cylinder_energy, result.energy)),
+                                          None, np.column_stack((result.power, result.total_power))),
+            "bucket_tip": _pose_fill(m["bucket_tip"], result.tip_xz, result.q.sum(axis=-1)),
+            "digging_force": _planar_force_fill(m["digging_force"], result.digging_force_xz),
+            "bucket_load": _planar_force_fill(m["bucket_load"], result.bucket_load_xz),
         }
+        rotation = kinematics.transforms(arm, result.q)[..., :3, :3]          # (N, 3 bodies, 3, 3)
         for body, (pin, topic) in enumerate(PIN_TOPICS.items()):
             wrench = result.pin_force[pin]                                      # (N, 6) base_link axes
-            local = np.einsum("nji,nj->ni", rotation[:, body], wrench[:, :3]), \
-                np.einsum("nji,nj->ni", rotation[:, body], wrench[:, 3:])        # R^T: into the body frame
-            self.rows[topic] = (local[0].tolist(), local[1].tolist())
-        self.messages = _templates(arm)
-        self.size = n
+            to_body = rotation[:, body]                                         # R^T: into the body frame
+            fills[topic] = _wrench_fill(m[topic], np.einsum("nji,nj->ni", to_body, wrench[:, :3]),
+                                        np.einsum("nji,nj->ni", to_body, wrench[:, 3:]))
+        self._fills = [(topic, m[topic], fills[topic]) for topic in SIMULATOR_STREAMS if topic != "/clock"]
 
     def publish(self, i: int, publishers: dict) -> None:
-        """Publish sample ``i``: /clock first, then every state topic."""
+        """Publish sample ``i``: /clock first, then every state topic (SIMULATOR_STREAMS order)."""
         sec, nsec = self.sec[i], self.nsec[i]
         clock = self.messages["/clock"]
         clock.clock.sec, clock.clock.nanosec = sec, nsec
         publishers["/clock"].publish(clock)
-        for topic, rows in self.rows.items():
-            msg = self.messages[topic]
-            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
-            if isinstance(msg, JointState):
-                msg.position = rows[0][i]
-                if rows[1] is not None:
-                    msg.velocity = rows[1][i]
-                msg.effort = rows[2][i]
-            elif isinstance(msg, PoseStamped):
-                p, o = msg.pose.position, msg.pose.orientation
-                p.x, p.y, p.z = rows[0][i]
-                o.x, o.y, o.z, o.w = rows[1][i]
-            else:
-                f, m = msg.wrench.force, msg.wrench.torque
-                f.x, f.y, f.z = rows[0][i]
-                m.x, m.y, m.z = rows[1][i]
+        for topic, msg, fill in self._fills:
+            stamp = msg.header.stamp
+            stamp.sec, stamp.nanosec = sec, nsec
+            fill(i)
             publishers[topic].publish(msg)
 
 
-def _wrench_rows(force_xz: np.ndarray) -> tuple[list, list]:
-    zeros = np.zeros(force_xz.shape[0])
-    return np.column_stack((force_xz[:, 0], zeros, force_xz[:, 1])).tolist(), np.zeros((zeros.size, 3)).tolist()
+def _flat(values: np.ndarray) -> array.array:
+    """(N, k) values as one flat float64 array.array (see RunStream)."""
+    return array.array("d", np.ascontiguousarray(values, dtype=np.float64).tobytes())
+
+
+def _joint_fill(msg: JointState, position: np.ndarray, velocity: np.ndarray | None,
+                effort: np.ndarray) -> Callable[[int], None]:
+    """Sample filler of a JointState; ``velocity`` None leaves it empty."""
+    width = position.shape[1]
+    position, effort = _flat(position), _flat(effort)
+    velocity = None if velocity is None else _flat(velocity)
+
+    def fill(i: int) -> None:
+        row = slice(width * i, width * (i + 1))
+        msg.position = position[row]
+        if velocity is not None:
+            msg.velocity = velocity[row]
+        msg.effort = effort[row]
+    return fill
+
+
+def _pose_fill(msg: PoseStamped, tip_xz: np.ndarray, phi: np.ndarray) -> Callable[[int], None]:
+    """Sample filler of the bucket_tip pose: position (x, 0, z), orientation = phi about (0, -1, 0) (its x
+    and z components are 0, set once by the template)."""
+    xz = _flat(tip_xz)
+    yw = _flat(pitch_quaternion(phi)[:, [1, 3]])
+    position, orientation = msg.pose.position, msg.pose.orientation
+
+    def fill(i: int) -> None:
+        position.x, position.z = xz[2 * i:2 * i + 2]
+        orientation.y, orientation.w = yw[2 * i:2 * i + 2]
+    return fill
+
+
+def _planar_force_fill(msg: WrenchStamped, force_xz: np.ndarray) -> Callable[[int], None]:
+    """Sample filler of a force (x, 0, z) at the tip, torque zero (set once by the template)."""
+    xz = _flat(force_xz)
+    force = msg.wrench.force
+
+    def fill(i: int) -> None:
+        force.x, force.z = xz[2 * i:2 * i + 2]
+    return fill
+
+
+def _wrench_fill(msg: WrenchStamped, force: np.ndarray, torque: np.ndarray) -> Callable[[int], None]:
+    """Sample filler of a full wrench (N, 3) force and (N, 3) torque."""
+    force_flat, torque_flat = _flat(force), _flat(torque)
+    f, m = msg.wrench.force, msg.wrench.torque
+
+    def fill(i: int) -> None:
+        f.x, f.y, f.z = force_flat[3 * i:3 * i + 3]
+        m.x, m.y, m.z = torque_flat[3 * i:3 * i + 3]
+    return fill
 
 
 def _templates(arm) -> dict:
@@ -197,8 +244,8 @@ class Simulator(Node):
         self._stop = threading.Event()
         self._next_time = 0.0
         self._status = {"state": "idle", "run": 0, "samples": 0, "sent": 0, "sim_time": 0.0,
-                        "condition": self.condition, "rejected": 0,
-                        "published": dict.fromkeys(SIMULATOR_STREAMS, 0)}
+                        "condition": self.condition, "rejected": 0}
+        self._published_samples = 0      # samples streamed since start: one message per stream topic each
         self._status_pub = self.create_publisher(String, "run_status", TOPICS["run_status"].qos)
         description = self.create_publisher(String, "robot_description", TOPICS["robot_description"].qos)
         description.publish(String(data=self.arm.urdf_text))
@@ -247,8 +294,7 @@ class Simulator(Node):
         """Condition (a): integrate under the commanded forces from the first point's lengths and rates."""
         t = self._state_times(data["t"])
         q0, qd0 = cylinders.joints_from_lengths(self.arm, data["positions"], data["velocities"])[:2]
-        force_at = interp1d(data["t"], data["effort"], axis=0, bounds_error=False,
-                            fill_value=(data["effort"][0], data["effort"][-1]), assume_sorted=True)
+        force_at = conditions.piecewise_linear(data["t"], data["effort"], f"{self.input_topic}.effort")
         forced = conditions.force(self.arm, t, force_at, q0, qd0, conditions.SoilCoupledLoad(self.arm),
                                   dt=1.0 / self.p["physics_rate_hz"])
         return pipeline.mixed_from_cylinders(self.arm, forced.t, forced.c, forced.cd, forced.cdd,
@@ -293,11 +339,11 @@ class Simulator(Node):
 
     def _stream(self, stream: RunStream, stop: threading.Event) -> None:
         rtf, window = self.p["real_time_factor"], self.p["inflight_window"]
-        wall_start, published = time.monotonic(), self._status["published"]
+        period = 1.0 / self.p["state_rate_hz"]
+        wall_start = time.perf_counter()
         for i in range(stream.size):
             if rtf > 0.0:
-                due = wall_start + (stream.t[i] - stream.t[0]) / rtf
-                if stop.wait(max(due - time.monotonic(), 0.0)):
+                if wait_until(wall_start + (stream.t[i] - stream.t[0]) / rtf, stop, self.p["spin_wait_s"]):
                     break
             elif stop.is_set():
                 break
@@ -305,17 +351,16 @@ class Simulator(Node):
                 return
             stream.publish(i, self.streams)
             with self._lock:
-                for topic in published:
-                    published[topic] += 1
+                self._published_samples += 1
                 self._status["sent"] = i + 1
                 self._status["sim_time"] = stream.t[i]
-            self._next_time = stream.t[i] + 1.0 / self.p["state_rate_hz"]
+            self._next_time = stream.t[i] + period
             if window and (i + 1) % window == 0:
                 self._wait_acked(stop)
         else:
             self._update(state="complete")
             self.get_logger().info(f"run {self._status['run']} complete: {stream.size} samples streamed in "
-                                   f"{time.monotonic() - wall_start:.2f} s wall")
+                                   f"{time.perf_counter() - wall_start:.2f} s wall")
 
     def _wait_acked(self, stop: threading.Event) -> None:
         """Block until every matched subscriber acknowledged everything published on the state topics.
@@ -350,17 +395,17 @@ class Simulator(Node):
             return
         with self._lock:
             status = {k: v for k, v in self._status.items() if v is not None}
-            status["published"] = dict(status["published"])
+            status["published"] = dict.fromkeys(SIMULATOR_STREAMS, self._published_samples)
         self._status_pub.publish(String(data=json_status(**status)))
 
     def destroy_node(self) -> None:
         self._halt()
-        final_log(self, f"stopped; published {self._status['published']}")
+        final_log(self, f"stopped; published {self._published_samples} messages on each of "
+                        f"{', '.join(SIMULATOR_STREAMS)}")
         super().destroy_node()
 
 
-def main(args=None) -> int:
-    return run_node(NODE_NAME, __doc__, PARAMS, Simulator, args)
+main = node_main(NODE_NAME, __doc__, PARAMS, Simulator)
 
 
 if __name__ == "__main__":

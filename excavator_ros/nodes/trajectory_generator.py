@@ -9,9 +9,13 @@ Message: nav_msgs/Path in ``base_link``, one PoseStamped per sample; pose stamp 
 the path (s), position ``(x, 0, z)`` (m), orientation = the bucket angle phi as a rotation about
 (0, -1, 0) (docs/architecture.md). QoS reliable + transient_local, depth 1: late joiners get it.
 Unset parameters (``""`` / ``0.0``) take the config's digging.standard_profile, standard_duration_s and
-sample_rate_hz; a bad parameter or path file is one logged error line and exit code 1.
+sample_rate_hz. A duration longer than the config's digging.max_duration_s (or more samples than
+digging.max_samples) is refused by the model (trajectories), a bad parameter or path file likewise: one
+logged error line and exit code 1.
 """
 from __future__ import annotations
+
+import math
 
 from nav_msgs.msg import Path
 from rclpy.node import Node
@@ -24,19 +28,21 @@ from excavator_ros.nodes.common import (
     SetupError,
     declare,
     load_cfg,
+    model_params,
     node_defaults,
+    node_main,
     path_message,
-    run_node,
 )
 
 NODE_NAME = "trajectory_generator"
 DEFAULTS = node_defaults(NODE_NAME)
 PARAMS = (
-    Param("config_file", DEFAULTS["config_file"], "excavator.yaml to use; empty: the installed one."),
+    *model_params(DEFAULTS, urdf_file=False),
     Param("profile", DEFAULTS["profile"], "Paper path; empty: digging.standard_profile of the config.",
           choices=("", *PROFILES)),
-    Param("duration", DEFAULTS["duration"], "Digging time (s); 0.0: digging.standard_duration_s (with "
-          "path_file: must match the file or be 0.0).", range=(0.0, 3600.0)),
+    Param("duration", DEFAULTS["duration"], "Digging time (s), at most digging.max_duration_s of the config; "
+          "0.0: digging.standard_duration_s (with path_file: must match the file or be 0.0).",
+          range=(0.0, math.inf)),
     Param("path_file", DEFAULTS["path_file"], "CSV (t,x,z,pitch) or YAML tip path file instead of a profile."),
     Param("sample_rate_hz", DEFAULTS["sample_rate_hz"], "Path samples per second; 0.0: digging.sample_rate_hz "
           "(path_file: its own samples).", range=(0.0, 1.0e5)),
@@ -62,8 +68,7 @@ class TrajectoryGenerator(Node):
                                f"{tip_path.duration:.3f} s on {self._publisher.topic_name}")
 
 
-def main(args=None) -> int:
-    return run_node(NODE_NAME, __doc__, PARAMS, TrajectoryGenerator, args)
+main = node_main(NODE_NAME, __doc__, PARAMS, TrajectoryGenerator)
 
 
 if __name__ == "__main__":
