@@ -12,8 +12,9 @@ on ``robot_description``. Two conditions (parameter ``condition``):
     pin forces, power and energy (eqs. 5-6).
 ``force`` (condition (a))
     a received ``force_command`` (JointTrajectory over the cylinder names): effort = cylinder force (N),
-    positive pushing, interpolated linearly in time between points (held after the last); the FIRST point's
-    positions and velocities are the initial cylinder lengths (m) and rates (m/s). The arm is integrated by
+    positive pushing, interpolated linearly in time between points, held after the last
+    (:func:`excavator_ros.model.conditions.piecewise_linear`); the FIRST point's positions and velocities
+    are the initial cylinder lengths (m) and rates (m/s). The arm is integrated by
     :func:`excavator_ros.model.conditions.force` (RK4, step <= 1/``physics_rate_hz``, eq. (4) load coupled to
     the simulated tip), reported at ``state_rate_hz`` and evaluated like a mixed run (pins, power).
 
@@ -28,15 +29,21 @@ the frame of that body, frame_id boom/stick/bucket). Sim time starts at 0 and st
 starts one state period after the last sample of run k. A new trajectory aborts the running run and
 starts a new one.
 
-Pacing and flow control. ``real_time_factor`` 1.0 paces samples by the wall clock (2.0: twice as fast);
-0.0 streams as fast as the subscribers take it. No sample is lost in either: all publishers are reliable
-+ keep_all, so DDS keeps every sample until each reliable reader has it, and the writer blocks when its
-history is full (the recorder's bag count equals ``published``: test/ros). A bounded in-flight window on
-top is optional: with ``inflight_window`` N > 0, every N samples the simulator waits until every matched
+Pacing and flow control. ``real_time_factor`` 1.0 paces samples by the wall clock (2.0: twice as fast):
+the streaming thread sleeps until ``spin_wait_s`` before each sample's deadline and busy-waits the rest
+(:func:`excavator_ros.nodes.common.wait_until`), so a late wake-up of the sleep does not delay the sample.
+0.0 streams as fast as the subscribers take it. The messages of a run are built once and only refilled
+per sample (:class:`RunStream`). No sample is lost in either mode: all publishers are reliable + keep_all,
+so DDS keeps every sample until each reliable reader has it, and the writer blocks when its history is
+full (the recorder's bag count equals ``published``: test/ros). A bounded in-flight window on top is
+optional: with ``inflight_window`` N > 0, every N samples the simulator waits until every matched
 subscriber has acknowledged every state message (``wait_for_all_acked``, see ``_wait_acked``); it is off
-(0) by default because Fast DDS acknowledges only on its periodic heartbeat (up to ~3 s per wait here). With
-``wait_for_subscribers`` N > 0 a run starts streaming only once every state topic has N matched
-subscribers (``run_status`` error after ``subscriber_timeout_s``).
+(0) by default (each wait lasts up to one writer heartbeat period: 3 s with Fast DDS defaults, ~10 ms with
+config/fastdds_profiles.xml, which the launcher sets). With ``wait_for_subscribers`` N > 0 a run starts
+streaming only once every state topic has N reliable subscribers and the writer has matched every
+subscriber discovered (best-effort readers, such as the /clock readers of use_sim_time nodes, do not
+count: they must not stand in for a recorder not matched yet); ``run_status`` error after
+``subscriber_timeout_s``.
 
 run_status (transient_local JSON, on every change of state): ``state`` idle | running | complete | error,
 ``run`` (number of the last run started, from 1), ``samples`` (of that run), ``sent`` (samples of it
@@ -57,6 +64,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -103,7 +111,7 @@ PARAMS = (
     Param("spin_wait_s", DEFAULTS["spin_wait_s"], "Real-time pacing: sleep until this long before each "
           "sample's wall-clock deadline, then busy-wait the rest (s).", range=(0.0, 1.0)),
     Param("wait_for_subscribers", DEFAULTS["wait_for_subscribers"], "Stream a run only once every state topic "
-          "has this many matched subscribers.", range=(0, 1000)),
+          "has this many reliable subscribers, all matched.", range=(0, 1000)),
     Param("subscriber_timeout_s", DEFAULTS["subscriber_timeout_s"], "Longest wait for those subscribers (s).",
           range=(0.0, 3600.0)),
     Param("inflight_window", DEFAULTS["inflight_window"], "Samples published between waits for every "
@@ -326,16 +334,34 @@ class Simulator(Node):
     def _wait_for_subscribers(self, stop: threading.Event) -> bool:
         wanted = self.p["wait_for_subscribers"]
         deadline = time.monotonic() + self.p["subscriber_timeout_s"]
-        while min(pub.get_subscription_count() for pub in self.streams.values()) < wanted:
+        while short := self._unready_streams(wanted):
             if stop.wait(0.02):
                 return False
             if time.monotonic() > deadline:
-                short = [t for t, pub in self.streams.items() if pub.get_subscription_count() < wanted]
-                self._update(state="error", error=f"wait_for_subscribers: fewer than {wanted} subscribers on "
-                             f"{', '.join(short)} after {self.p['subscriber_timeout_s']} s")
+                self._update(state="error", error=f"wait_for_subscribers: fewer than {wanted} reliable matched "
+                             f"subscribers on {', '.join(short)} after {self.p['subscriber_timeout_s']} s")
                 self.get_logger().error(self._status["error"])
                 return False
         return True
+
+    def _unready_streams(self, wanted: int) -> list[str]:
+        """Stream topics without ``wanted`` reliable subscribers that this node's writer has matched.
+
+        Only reliable readers count (the ones that must get every sample): the best-effort /clock readers of
+        use_sim_time nodes (rclpy's TimeSource) must not stand in for a recorder that is not matched yet.
+        A discovered subscriber is matched by the writer in the same discovery step, so the writer's
+        matched count must also cover every discovered compatible (volatile) subscriber.
+        """
+        if wanted <= 0:
+            return []
+        short = []
+        for topic, pub in self.streams.items():
+            compatible = [info for info in self.get_subscriptions_info_by_topic(pub.topic_name)
+                          if info.qos_profile.durability == DurabilityPolicy.VOLATILE]
+            reliable = sum(info.qos_profile.reliability == ReliabilityPolicy.RELIABLE for info in compatible)
+            if reliable < wanted or pub.get_subscription_count() < len(compatible):
+                short.append(topic)
+        return short
 
     def _stream(self, stream: RunStream, stop: threading.Event) -> None:
         rtf, window = self.p["real_time_factor"], self.p["inflight_window"]
@@ -365,9 +391,9 @@ class Simulator(Node):
     def _wait_acked(self, stop: threading.Event) -> None:
         """Block until every matched subscriber acknowledged everything published on the state topics.
 
-        /clock is left out: every use_sim_time node reads it best effort (rclpy's TimeSource). Fast DDS
-        acknowledges on its periodic heartbeat, so each wait takes up to that period (~3 s measured here):
-        hence ``inflight_window`` 0 (off) by default.
+        /clock is left out: every use_sim_time node reads it best effort (rclpy's TimeSource). Readers
+        acknowledge in reply to the writer's periodic heartbeat, so each wait takes up to that period
+        (Fast DDS default 3 s; 10 ms with config/fastdds_profiles.xml): hence ``inflight_window`` 0 (off).
         """
         timeout = Duration(seconds=self.p["ack_timeout_s"])
         for topic in ACKED_STREAMS:
