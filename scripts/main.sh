@@ -3,6 +3,6 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$root/scripts/venv.sh"
+mkdir -p "$root/runs"
 out="$root/runs/study-$(date +%Y%m%d-%H%M%S)"
 "$root/.venv/bin/excavator" study --out "$out" "$@"
-echo "report: $out/report.md"
