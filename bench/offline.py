@@ -50,8 +50,10 @@ class OfflineSettings:
     profile_top: int = 10
 
 
+#: The top size stays under digging.max_samples (1e6): at exactly 1e6 samples the model's cap check
+#: (duration * rate + 1 <= max_samples) refuses the path by floating-point rounding.
 FULL = OfflineSettings(repeats=7, min_seconds=0.2, scaling_sizes=(1_000, 3_000, 10_000, 30_000, 100_000,
-                                                                 300_000, 1_000_000))
+                                                                 300_000, 999_000))
 QUICK = OfflineSettings(repeats=3, min_seconds=0.05, scaling_sizes=(1_000, 10_000, 100_000))
 SMOKE = OfflineSettings(repeats=1, min_seconds=0.0, scaling_sizes=(300, 1_000, 3_000), profile_top=5)
 

@@ -24,6 +24,7 @@ Memory
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
@@ -31,6 +32,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -181,12 +183,19 @@ def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s
     bag, probe_json, ready = workdir / "bag", workdir / "probe.json", workdir / "probe.ready"
     rss = RssSampler()
 
-    def attach(nodes: graph.ProcessGraph, status: graph.Probe) -> None:
-        """Before the trigger: the bench probe has matched joint_states too; RSS sampling starts."""
+    @contextlib.contextmanager
+    def observe(nodes: graph.ProcessGraph, status: graph.Probe) -> Iterator[None]:
+        """While the run streams (run_dig's ``attach``): the bench probe has matched joint_states before the
+        trigger, RSS is sampled, and the nodes stop only once the probe has seen the end of the run."""
         nodes.wait_until(lambda: status.node.count_subscribers("joint_states") >= 2, deadline_s,
                          "the recorder and the bench probe to subscribe joint_states")
         if sample_rss:
             rss.start(nodes.nodes["simulator"].popen.pid)
+        try:
+            yield
+            wait_all([timing], deadline_s)
+        finally:
+            rss.stop()
 
     with graph.ProcessGraph(workdir / "logs") as nodes:
         timing = bench_process("probe", ["--out", str(probe_json), "--ready", str(ready),
@@ -196,10 +205,8 @@ def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s
             launched = time.time()
             run = graph.run_dig(bag, workdir / "logs", duration_s=duration_s, state_rate_hz=rate_hz,
                                 path_rate_hz=path_rate_hz, real_time_factor=real_time_factor, timeout_s=deadline_s,
-                                startup_timeout_s=deadline_s, graph=nodes, before_trigger=attach)
-            wait_all([timing], deadline_s)
+                                startup_timeout_s=deadline_s, graph=nodes, attach=observe)
         finally:
-            rss.stop()
             if timing.poll() is None:
                 timing.terminate()
                 timing.wait()

@@ -17,7 +17,7 @@
     state_rate_hz: 100.0         # rate of the state topics (sim time), >= 1000 supported
     physics_rate_hz: 1000.0      # largest internal RK4 step is 1/physics_rate_hz (force condition)
     real_time_factor: 1.0        # 1.0: paced by the wall clock; 0.0: as fast as the subscribers take it
-    spin_wait_s: 0.001           # pacing: sleep until this long before each sample's deadline, busy-wait the rest
+    spin_wait_s: 0.0003          # pacing: sleep until this long before each sample's deadline, busy-wait the rest
     wait_for_subscribers: 0      # stream a run only when every state topic has this many reliable subscribers, all matched
     subscriber_timeout_s: 30.0   # give up (run_status error) when they have not matched by then
     inflight_window: 0           # >0: every N samples wait for all acknowledgements (slow: Fast DDS acks on its heartbeat)

@@ -21,11 +21,11 @@ Used by ``excavator dig`` / ``study`` and by the process-level tests (test/ros/)
 :func:`run_dig`
     one dig end to end, in this order: bag_recorder, simulator (``wait_for_subscribers`` 1) and, for the
     mixed condition, ik_solver are started at once; once the recorder reports (``recorder_status``) a
-    matched publisher on every simulator stream, the optional ``before_trigger`` hook runs (the bench
-    attaches its probes there), then the run's trigger: trajectory_generator, and for the force condition
+    matched publisher on every simulator stream, the optional ``attach`` context is entered (the bench
+    attaches its observers there), then the run's trigger: trajectory_generator, and for the force condition
     a latched ``force_command`` from the probe. It waits for ``run_status`` ``complete``, then for the
-    recorder to have written every message the simulator published and the run's latched inputs, then
-    stops the graph and returns a :class:`DigRun`. Parameters are written to a YAML params file (typed:
+    recorder to have written every message the simulator published and the run's latched inputs, leaves
+    ``attach``, then stops the graph and returns a :class:`DigRun`. Parameters are written to a YAML params file (typed:
     floats stay floats). The same start-up order serves ``excavator dig``, the tests and bench/ros_bench.py.
 """
 from __future__ import annotations
@@ -311,15 +311,17 @@ def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", p
             force_command=None, metadata: Mapping[str, Any] | None = None, namespace: str = "",
             timeout_s: float = 120.0, startup_timeout_s: float = 120.0,
             simulator_params: Mapping[str, Any] | None = None, graph: ProcessGraph | None = None,
-            before_trigger: Callable[[ProcessGraph, Probe], None] | None = None) -> DigRun:
+            attach: Callable[[ProcessGraph, Probe], contextlib.AbstractContextManager] | None = None) -> DigRun:
     """One dig through the node graph into the new bag folder ``bag`` (see module doc).
 
     ``force_command``: for ``condition="force"``, the trajectory_msgs/JointTrajectory to publish (e.g.
     :func:`excavator_ros.nodes.common.force_command_message`). ``path_rate_hz``: samples per second of the
     commanded path (None: the config's). ``metadata`` goes to the bag's custom_data. ``graph``: an open
-    ProcessGraph to start the nodes in (its owner closes it; default: a new one on ``log_dir``).
-    ``before_trigger(graph, probe)`` runs once the recorder matched every simulator stream, just before the
-    trigger. Raises GraphError (one line) if a node dies or a deadline passes; the nodes are stopped and the
+    ProcessGraph to start the nodes in (its namespace is used; its owner closes it; default: a new one on
+    ``log_dir`` and ``namespace``).
+    ``attach(graph, probe)``: a context manager (e.g. the bench's observers), entered once the recorder
+    matched every simulator stream, just before the trigger, and exited once the recorder has written
+    everything, before the nodes are stopped (or when a wait fails). Raises GraphError (one line) if a node dies or a deadline passes; the nodes are stopped and the
     bag closed in every case.
     """
     bag = Path(bag)
@@ -332,11 +334,11 @@ def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", p
                **({"state_rate_hz": float(state_rate_hz)} if state_rate_hz else {}), **(simulator_params or {}))
     path_params = dict(config, profile=profile or "", duration=float(duration_s or 0.0),
                        path_file=str(path_file or ""), sample_rate_hz=float(path_rate_hz or 0.0))
-    resolved_ns = namespace or "/"
     inputs = ["bucket_tip_path", "force_command" if condition == "force" else "cylinder_trajectory"]
     with contextlib.ExitStack() as stack:
         nodes = graph or stack.enter_context(ProcessGraph(log_dir, namespace))
-        probe = stack.enter_context(Probe(nodes.domain_id, namespace=namespace))
+        resolved_ns = nodes.namespace or "/"
+        probe = stack.enter_context(Probe(nodes.domain_id, namespace=nodes.namespace))
         stack.callback(nodes.stop)            # also when a wait below fails: the bag is closed
         probe.subscribe("run_status")
         probe.subscribe("recorder_status")
@@ -348,18 +350,17 @@ def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", p
         streams = stream_topics_resolved(resolved_ns)
         nodes.wait_until(lambda: matched(probe.status("recorder_status"), streams), startup_timeout_s,
                          "the recorder to match every simulator stream")
-        if before_trigger is not None:
-            before_trigger(nodes, probe)
-        nodes.start("trajectory_generator", dict(path_params, use_sim_time=True))
-        if condition == "force":
-            probe.publish("force_command", force_command)
-        status = nodes.wait_until(lambda: finished_status(probe.status("run_status")), timeout_s,
-                                  "run_status complete")
-        if status["state"] == "error":
-            raise GraphError(f"simulator: {status.get('error', 'run failed')}")
-        nodes.wait_until(lambda: recorded_all(probe.status("recorder_status"), status, resolved_ns, inputs),
-                         startup_timeout_s, "the recorder to write every published message")
-        recorder = probe.status("recorder_status")
+        with attach(nodes, probe) if attach is not None else contextlib.nullcontext():
+            nodes.start("trajectory_generator", dict(path_params, use_sim_time=True))
+            if condition == "force":
+                probe.publish("force_command", force_command)
+            status = nodes.wait_until(lambda: finished_status(probe.status("run_status")), timeout_s,
+                                      "run_status complete")
+            if status["state"] == "error":
+                raise GraphError(f"simulator: {status.get('error', 'run failed')}")
+            nodes.wait_until(lambda: recorded_all(probe.status("recorder_status"), status, resolved_ns, inputs),
+                             startup_timeout_s, "the recorder to write every published message")
+            recorder = probe.status("recorder_status")
         codes = nodes.stop()
     bad = {name: code for name, code in codes.items() if code != 0}
     if bad:

@@ -22,7 +22,6 @@ from excavator_ros.model import conditions
 from excavator_ros.model.kinematics import ReachError
 from excavator_ros.nodes.common import (
     TOPICS,
-    Param,
     declare,
     joint_trajectory_message,
     load_arm,
@@ -34,9 +33,7 @@ from excavator_ros.nodes.common import (
 
 NODE_NAME = "ik_solver"
 DEFAULTS = node_defaults(NODE_NAME)
-PARAMS = (
-    *model_params(DEFAULTS),
-)
+PARAMS = model_params(DEFAULTS)
 
 
 class IkSolver(Node):

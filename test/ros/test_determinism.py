@@ -70,15 +70,17 @@ def test_two_concurrent_digs_never_see_each_other(tmp_path: Path) -> None:
                                  "--state-rate", str(STATE_RATE_HZ), "--out", str(out)],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             for p, out in outs.items()}
-    errors = {}
+    outputs = {}
     for p, dig in digs.items():
         try:
-            _, errors[p] = dig.communicate(timeout=DEADLINE_S)
+            outputs[p] = dig.communicate(timeout=DEADLINE_S)
         except subprocess.TimeoutExpired:
             for other in digs.values():
                 other.kill()
             pytest.fail(f"excavator dig --profile {p} did not finish within {DEADLINE_S} s")
-    assert all(dig.returncode == 0 for dig in digs.values()), errors
+    failed = {p: (dig.returncode, outputs[p][0][-1500:], outputs[p][1][-1500:])
+              for p, dig in digs.items() if dig.returncode != 0}
+    assert not failed, f"(exit code, stdout, stderr) of the failed digs (node logs in {tmp_path}/*/logs): {failed}"
     samples = trajectories.sample_count(DURATION_S, STATE_RATE_HZ)
     for p, out in outs.items():
         bag = out / "bag"
