@@ -168,15 +168,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def force_command_message(model: pipeline.DigResult):
-    """The ``force_command`` of a force run: trajectory_msgs/JointTrajectory over the cylinder names, one
-    point per sample of the mixed ``model`` run, effort = cylinder force (N, positive pushing); the first
-    point also carries the initial cylinder lengths (m) and rates (m/s) (docs/topics.md)."""
-    from excavator_ros.nodes.common import joint_trajectory_message, time_msg   # rclpy: only when digging
+    """The ``force_command`` of a force run: the mixed ``model`` run's cylinder forces, one point per
+    sample, its initial cylinder lengths and rates on the first point (nodes.common.force_command_message)."""
+    from excavator_ros.nodes.common import force_command_message as build   # rclpy: only when digging
 
-    msg = joint_trajectory_message(CYLINDER_NAMES, model.t, time_msg(0.0), effort=model.cylinder_force)
-    msg.points[0].positions = model.c[0].tolist()
-    msg.points[0].velocities = model.cd[0].tolist()
-    return msg
+    return build(CYLINDER_NAMES, model.t, model.cylinder_force, model.c[0], model.cd[0])
 
 
 def default_timeout_s(duration_s: float) -> float:

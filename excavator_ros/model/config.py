@@ -499,5 +499,3 @@ def default_urdf_path() -> Path:
     return find_data_file(URDF_ENV, "urdf", "excavator.urdf")
 
 
-#: Old private name, kept until excavator_ros/nodes/common.py calls :func:`find_data_file`.
-_find_data_file = find_data_file

@@ -43,7 +43,7 @@ import numpy as np
 import pinocchio
 from scipy.integrate import cumulative_trapezoid
 
-from excavator_ros.model import cylinders, kane, kinematics
+from excavator_ros.model import cylinders, kinematics
 
 PIN_NAMES: tuple[str, str, str] = ("A", "B", "C")
 BACKENDS: tuple[str, str] = ("vectorized", "pinocchio")
@@ -312,6 +312,8 @@ def forward_dynamics(arm, q, qd, cylinder_force, tip_force=None, payload_mass=No
     tip, payload = _loads(q.shape[0], np.reshape(tip_force, (-1, 2)) if tip_force is not None else None,
                           np.reshape(payload_mass, -1) if payload_mass is not None else None)
     if backend == "vectorized":
+        from excavator_ros.model import kane   # sympy (~0.7 s to import): only for this backend
+
         tau = joint_torques(arm, q, cylinder_force)
         qdd = kane.forward_dynamics(kane.KaneParameters.from_arm(arm), q, qd, tau, tip, payload)
         return qdd.reshape(shape + (3,))

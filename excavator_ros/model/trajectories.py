@@ -269,9 +269,10 @@ def check_duration(cfg, duration: float, name: str = "duration") -> float:
 
 
 def _check_sample_total(cfg, samples: float, what: str) -> None:
-    """PathError naming ``what`` when ``samples`` exceeds ``digging.max_samples``."""
+    """PathError naming ``what`` when ``samples`` exceeds ``digging.max_samples`` (compared as a whole
+    number of samples, so exactly ``max_samples`` passes; inf and NaN fail)."""
     cap = cfg.digging.max_samples
-    if not samples <= cap:
+    if not (math.isfinite(samples) and round(samples) <= cap):
         raise PathError(f"{what}: {samples:.6g} samples: more than digging.max_samples = {cap}")
 
 
