@@ -113,12 +113,12 @@ class ForceResult(JointMotion):
     payload_mass: np.ndarray
 
 
-def _motion(t: np.ndarray, q: np.ndarray, cylinder_map: cylinders.CylinderMap) -> dict[str, np.ndarray]:
-    """JointMotion fields from q and the CylinderMap at q whose chain carries qd, qdd (eqs. 13-15, 20-22)."""
-    chain, shape = cylinder_map.chain, q.shape[:-1]
-    return dict(t=t, q=q, qd=kinematics.stack_columns(chain.joint_rates, shape),
-                qdd=kinematics.stack_columns(chain.joint_accels, shape),
-                c=kinematics.stack_columns(cylinder_map.length, shape),
+def _motion(t: np.ndarray, cylinder_map: cylinders.CylinderMap) -> dict[str, np.ndarray]:
+    """JointMotion fields from the CylinderMap at q whose chain carries qd, qdd (eqs. 13-15, 20-22)."""
+    chain = cylinder_map.chain
+    shape = chain.shape
+    q, qd, qdd = chain.motion_arrays()
+    return dict(t=t, q=q, qd=qd, qdd=qdd, c=cylinder_map.length_array(),
                 cd=kinematics.stack_columns(cylinder_map.rates(), shape),
                 cdd=kinematics.stack_columns(cylinder_map.accelerations(), shape))
 
@@ -126,7 +126,7 @@ def _motion(t: np.ndarray, q: np.ndarray, cylinder_map: cylinders.CylinderMap) -
 def _motion_of(arm, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> dict[str, np.ndarray]:
     """JointMotion fields from a joint motion (N, 3) arrays."""
     chain = kinematics.Chain(arm, q).set_motion(qd, qdd)
-    return _motion(t, q, cylinders.CylinderMap(arm, chain))
+    return _motion(t, cylinders.CylinderMap(arm, chain))
 
 
 def _times(t) -> np.ndarray:
@@ -148,9 +148,9 @@ def displacement_map(arm, tip_path) -> tuple[JointMotion, cylinders.CylinderMap]
     """:func:`displacement` and the CylinderMap it was computed on (its chain carries qd, qdd), which
     :func:`mixed` can reuse for the same motion."""
     vel, acc, phid, phidd = tip_path.derivatives()
-    q, chain = kinematics.inverse_motion_chain(arm, tip_path.xz, vel, acc, tip_path.phi, phid, phidd)
+    _, chain = kinematics.inverse_motion_chain(arm, tip_path.xz, vel, acc, tip_path.phi, phid, phidd)
     cylinder_map = cylinders.CylinderMap(arm, chain)
-    motion = JointMotion(**_motion(np.asarray(tip_path.t, dtype=float), q, cylinder_map))
+    motion = JointMotion(**_motion(np.asarray(tip_path.t, dtype=float), cylinder_map))
     cylinders.stroke_check(arm, motion.c)
     return motion, cylinder_map
 
@@ -182,16 +182,16 @@ MAP_LENGTH_TOLERANCE_M = 1e-9
 
 
 def _given_map(cylinder_map: cylinders.CylinderMap, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """q, qd, qdd of a CylinderMap handed to ``mixed``; ValueError if its lengths are not ``c``."""
+    """q, qd, qdd of a CylinderMap handed to ``mixed``; ValueError if its lengths are not ``c`` (``c`` may be
+    the map's own length array, as in ``displacement_map``'s motion: then there is nothing to compare)."""
     chain = cylinder_map.chain
     if chain.joint_accels is None:
         raise ValueError("cylinder_map: its chain has no motion (Chain.set_motion with qd and qdd)")
-    shape = c.shape[:-1]
-    lengths = kinematics.stack_columns(cylinder_map.length, shape)
-    if lengths.shape != c.shape or np.max(np.abs(lengths - c), initial=0.0) > MAP_LENGTH_TOLERANCE_M:
+    lengths = cylinder_map.length_array()
+    if lengths is not c and (lengths.shape != c.shape
+                             or np.max(np.abs(lengths - c), initial=0.0) > MAP_LENGTH_TOLERANCE_M):
         raise ValueError("cylinder_map: its cylinder lengths are not c (a map of another motion)")
-    return tuple(kinematics.stack_columns(columns, shape) for columns in (chain.theta, chain.joint_rates,
-                                                                            chain.joint_accels))
+    return chain.motion_arrays()
 
 
 def mixed(arm, t, c, cd, cdd, load: Load | None = None, backend: str = "vectorized",

@@ -89,6 +89,7 @@ class CylinderMap:
         self.inverse_length: List[Column] = []
         self._jacobian: Optional[List[List[Column]]] = None
         self._velocities: Optional[Tuple[List[Column], List[Pair]]] = None
+        self._length_array: Optional[np.ndarray] = None
         for (body_from, local_from), (body_to, local_to) in self.mounts:
             levers = chain.lever(body_from, local_from) if body_from else None, chain.lever(body_to, local_to)
             p_from, p_to = chain.point(body_from, local_from, levers[0]), chain.point(body_to, local_to, levers[1])
@@ -99,6 +100,12 @@ class CylinderMap:
             self.vector.append((dx, dz))
             self.length.append(length)
             self.inverse_length.append(1.0 / length)
+
+    def length_array(self) -> np.ndarray:
+        """The lengths c as one array ``chain.shape + (3,)``, stacked once and shared by every caller."""
+        if self._length_array is None:
+            self._length_array = stack_columns(self.length, self.chain.shape)
+        return self._length_array
 
     def jacobian_rows(self) -> List[List[Column]]:
         """dc_i/dq_j = d . (dP_to/dq_j - dP_from/dq_j) / c. A joint that turns both ends (or neither) leaves

@@ -41,7 +41,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio
-from scipy.integrate import cumulative_trapezoid
 
 from excavator_ros.model import cylinders, kinematics
 
@@ -149,6 +148,15 @@ def _wrench_array(columns, shape) -> np.ndarray:
     return out
 
 
+def _subtract_planar(wrench: np.ndarray, columns) -> np.ndarray:
+    """``wrench`` (..., 6) minus the planar wrench of the [fx, fz, my] ``columns``, in place (the planar
+    components alone: what :func:`_wrench_array` of the columns would subtract)."""
+    for k, column in zip((0, 2, 4), columns):
+        if column is not kinematics.ZERO:
+            wrench[..., k] -= column
+    return wrench
+
+
 def crossing_cylinder_wrenches(arm, q, cylinder_force) -> np.ndarray:
     """Wrench (N, 3, 6) on the child subtree of each joint from the cylinders crossing that joint's cut,
     base_link axes, moment about the joint's pin."""
@@ -209,15 +217,9 @@ def external_forces(arm, tip_force=None, payload_mass: float = 0.0) -> pinocchio
 
 
 # --------------------------------------------------------------------------------- inverse dynamics
-def _chain_arrays(chain: kinematics.Chain) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """q, qd, qdd (N, 3) of a batch Chain with its motion set."""
-    return tuple(kinematics.stack_columns(columns, chain.shape) for columns in
-                 (chain.theta, chain.joint_rates, chain.joint_accels))
-
-
 def _inverse_pinocchio(arm, chain, tip_force, payload_mass) -> tuple[np.ndarray, list]:
     """Torques (N, 3) and transmitted wrenches (3 pins, each (N, 6), base_link axes, about each pin) by RNEA."""
-    q, qd, qdd = _chain_arrays(chain)
+    q, qd, qdd = chain.motion_arrays()
     model, data = arm.model, arm.data
     n = q.shape[0]
     tau = np.empty((n, 3))
@@ -230,7 +232,7 @@ def _inverse_pinocchio(arm, chain, tip_force, payload_mass) -> tuple[np.ndarray,
             rotation = data.oMi[jid].rotation
             transmitted[k, j, :3] = rotation @ data.f[jid].linear
             transmitted[k, j, 3:] = rotation @ data.f[jid].angular
-    return tau, [transmitted[:, j] for j in range(3)]
+    return tau, [transmitted[:, j].copy() for j in range(3)]
 
 
 def _inverse_vectorized(arm, chain, tip_force, payload_mass) -> tuple[np.ndarray, list]:
@@ -270,7 +272,7 @@ def inverse_dynamics_on(arm, cylinder_map: cylinders.CylinderMap, tip_force, pay
     tau, transmitted = solve(arm, chain, tip_force, payload_mass)
     force = cylinder_forces_on(cylinder_map, _columns(tau))
     crossing = _crossing_columns(arm, cylinder_map, force)
-    pins = {name: transmitted[k] - _wrench_array(crossing[k], chain.shape) for k, name in enumerate(PIN_NAMES)}
+    pins = {name: _subtract_planar(transmitted[k], crossing[k]) for k, name in enumerate(PIN_NAMES)}
     return NEResult(tau=tau, cylinder_force=kinematics.stack_columns(force, chain.shape), pin_force=pins)
 
 
@@ -342,7 +344,7 @@ def chamber_pressures(arm, cylinder_force) -> np.ndarray:
     specs = arm.cylinder_specs
     head = np.array([s.count * np.pi / 4.0 * s.bore_m ** 2 for s in specs])
     annulus = np.array([s.count * np.pi / 4.0 * (s.bore_m ** 2 - s.rod_m ** 2) for s in specs])
-    return np.where(force >= 0.0, force / head, -force / annulus)
+    return force / np.where(force >= 0.0, head, -annulus)         # -F / A_rod, the same rounding
 
 
 def power(cylinder_force, cylinder_rate) -> np.ndarray:
@@ -357,6 +359,17 @@ def total_power(cylinder_power) -> np.ndarray:
 
 
 def energy(t, power_series) -> np.ndarray:
-    """Cumulative trapezoid ``int P dt`` along the time axis 0 (J), starting at 0."""
-    return cumulative_trapezoid(np.asarray(power_series, dtype=float), np.asarray(t, dtype=float), axis=0,
-                                initial=0.0)
+    """Cumulative trapezoid ``int P dt`` along the time axis 0 (J), starting at 0, of a series (N,) or (N, k).
+
+    The rule and the rounding of ``scipy.integrate.cumulative_trapezoid(..., axis=0, initial=0)``: strips
+    ``dt (P_i + P_i+1) / 2`` summed in order; each column on its own (contiguous), which numpy sums several
+    times faster than a running sum down axis 0 of the whole (N, k) array."""
+    power_series = np.asarray(power_series, dtype=float)
+    step = np.diff(np.asarray(t, dtype=float))
+    columns = power_series.reshape(power_series.shape[0], -1)
+    out = np.empty_like(columns)
+    out[:1] = 0.0
+    for k in range(columns.shape[1]):                # the k columns (cylinders), not the samples
+        column = np.ascontiguousarray(columns[:, k])
+        out[1:, k] = np.cumsum(step * (column[1:] + column[:-1]) / 2.0)
+    return out.reshape(power_series.shape)

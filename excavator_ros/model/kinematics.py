@@ -208,9 +208,12 @@ class Chain:
         self.joint_rates: Optional[List[Column]] = None
         self.joint_accels: Optional[List[Column]] = None
         self.rate: Optional[List[Column]] = None
+        self.rate_squared: Optional[List[Column]] = None
         self.accel: Optional[List[Column]] = None
         self.origin_velocity: Optional[List[Pair]] = None
         self.origin_acceleration: Optional[List[Pair]] = None
+        self._motion_arrays: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+        self._levers: dict = {}
         if q is not None:
             columns = [q[..., k] for k in range(3)] if isinstance(q, np.ndarray) else q
             for theta in columns:
@@ -249,6 +252,7 @@ class Chain:
             w1 = rates[0]
             w2 = w1 + rates[1]
             self.joint_rates, self.rate = qd if isinstance(qd, list) else rates, [ZERO, w1, w2, w2 + rates[2]]
+            self.rate_squared = [w * w for w in self.rate]   # the centripetal factor of every eq. (17)
             velocity = [(ZERO, ZERO), (ZERO, ZERO)]
             for body in (1, 2):                      # pin of body + 1 = origin + l e(phi) (eq. 16)
                 w, length = self.rate[body], self.lengths[body - 1]
@@ -260,21 +264,36 @@ class Chain:
         self.joint_accels, self.accel = accels, [ZERO, a1, a2, a2 + accels[2]]
         acceleration = [(ZERO, ZERO), (ZERO, ZERO)]
         for body in (1, 2):                          # eq. (17) for the pins
-            w, alpha, length = self.rate[body], self.accel[body], self.lengths[body - 1]
+            w2, alpha, length = self.rate_squared[body], self.accel[body], self.lengths[body - 1]
             (ax, az), ex, ez = acceleration[body], length * self.cos[body], length * self.sin[body]
-            w2 = w * w
             acceleration.append((ax - alpha * ez - w2 * ex, az + alpha * ex - w2 * ez))
         self.origin_acceleration = acceleration
+        self._motion_arrays = None
         return self
+
+    def motion_arrays(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q, qd, qdd as arrays ``shape + (3,)`` of a batch chain with its motion set, stacked once per
+        motion (:meth:`set_motion` starts over) and shared by every caller."""
+        if self._motion_arrays is None:
+            self._motion_arrays = tuple(stack_columns(columns, self.shape) for columns in
+                                        (self.theta, self.joint_rates, self.joint_accels))
+        return self._motion_arrays
 
     # ------------------------------------------------------------------ points of the bodies
     def lever(self, body: int, local) -> Pair:
         """R(phi_body) p: the point ``local`` of ``body`` from the body's origin, in base_link axes (a body
-        point's lever can be computed once and handed to the methods below)."""
+        point's lever can be computed once and handed to the methods below). The lever of a fixed point
+        given as a pair of floats (the tip, a centre of mass, a cylinder mount) is computed once per chain
+        and reused (a body's angle does not change once its link is added)."""
         if isinstance(local, np.ndarray):
-            x, z = local[..., 0], local[..., 1]
-        else:
-            x, z = local
+            return self._rotate(body, local[..., 0], local[..., 1])
+        key = (body, *local)
+        lever = self._levers.get(key)
+        if lever is None:
+            lever = self._levers[key] = self._rotate(body, *local)
+        return lever
+
+    def _rotate(self, body: int, x, z) -> Pair:
         c, s = self.cos[body], self.sin[body]
         return c * x - s * z, s * x + c * z
 
@@ -297,9 +316,8 @@ class Chain:
         """d2(x, z)/dt2 of a body point (eq. 17): the origin's + phidd perp(R p) - phid^2 R p."""
         if body == 0:
             return ZERO, ZERO
-        (ax, az), w, alpha = self.origin_acceleration[body], self.rate[body], self.accel[body]
+        (ax, az), w2, alpha = self.origin_acceleration[body], self.rate_squared[body], self.accel[body]
         rx, rz = self.lever(body, local) if lever is None else lever
-        w2 = w * w
         return ax - alpha * rz - w2 * rx, az + alpha * rx - w2 * rz
 
     def point_jacobian(self, body: int, local, point: Optional[Pair] = None) -> List[Pair]:

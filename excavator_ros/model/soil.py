@@ -46,7 +46,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from excavator_ros.model.trajectories import FaceFrame, cut_area, depth_beneath_face
+from excavator_ros.model.trajectories import FaceFrame, area_along_face
 
 
 @dataclass(frozen=True)
@@ -96,13 +96,17 @@ def _accumulate(cfg, tip_xz: np.ndarray, history: _History | None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Depth h, signed cut area, cut volume V_s and horizontal travel at the samples ``tip_xz`` (N, 2)
     following ``history`` (None: the first sample starts the path, nothing cut yet)."""
-    depth = depth_beneath_face(cfg, tip_xz)
+    face = FaceFrame.from_config(cfg)
+    first = tip_xz[0] if history is None else np.array(history.xz)
+    points = np.concatenate((first[None, :], tip_xz), axis=0)
+    s, d = face.coordinates(points[:, 0], points[:, 1])
+    depth_at_points = face.depth(points[:, 1], d)    # the last sample of the history first
+    depth = depth_at_points[1:]                      # = trajectories.depth_beneath_face(cfg, tip_xz)
     if history is None:
-        history = _History(xz=tuple(tip_xz[0].tolist()), depth=float(depth[0]), area=0.0, cut_volume=0.0,
+        history = _History(xz=tuple(first.tolist()), depth=float(depth[0]), area=0.0, cut_volume=0.0,
                            horizontal_travel=0.0)
-    points = np.concatenate((np.array(history.xz)[None, :], tip_xz), axis=0)
     depths = np.concatenate(([history.depth], depth))
-    area = history.area + cut_area(cfg, points)[1:]
+    area = history.area + area_along_face(s, depth_at_points)[1:]     # = trajectories.cut_area(cfg, points)
     touches = (depths[1:] > 0.0) | (depths[:-1] > 0.0)
     travel = history.horizontal_travel + np.cumsum(np.where(touches, np.abs(np.diff(points[:, 0])), 0.0))
     volume = np.maximum(history.cut_volume, cfg.bucket.width_m * np.maximum.accumulate(area))
@@ -145,6 +149,8 @@ def _as_samples(t, tip_xz, tip_vel, phi) -> tuple[np.ndarray, np.ndarray, np.nda
     for name, value, shape in (("tip_xz", tip_xz, (n, 2)), ("tip_vel", tip_vel, (n, 2)), ("phi", phi, (n,))):
         if value.shape != shape:
             raise ValueError(f"{name} has shape {value.shape}: must be {shape} to match t")
+        if np.isfinite(value).all():
+            continue
         bad = np.flatnonzero(~np.isfinite(value.reshape(n, -1)).all(axis=1))
         if bad.size:
             raise ValueError(f"{name}[{bad[0]}] = {value[bad[0]]}: must be finite")

@@ -150,7 +150,12 @@ def cut_area(cfg, xz: np.ndarray) -> np.ndarray:
     xz = np.asarray(xz, dtype=float)
     face = FaceFrame.from_config(cfg)
     s, d = face.coordinates(xz[..., 0], xz[..., 1])
-    depth = face.depth(xz[..., 1], d)
+    return area_along_face(s, face.depth(xz[..., 1], d))
+
+
+def area_along_face(s: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """:func:`cut_area` of samples already in face coordinates: ``s`` along the face and their ``depth``
+    (:meth:`FaceFrame.depth`), each (N,)."""
     strips = 0.5 * (depth[1:] + depth[:-1]) * np.diff(s)
     return np.concatenate(([0.0], np.cumsum(strips)))
 
