@@ -28,20 +28,31 @@ from std_msgs.msg import String
 from excavator_ros.nodes.common import TOPICS
 
 FINAL_STATES = ("complete", "error")
+#: How often the probe checks whether its joint_states subscription has matched the simulator (s).
+MATCH_POLL_S = 0.01
 
 
 class Probe(Node):
     """Receipt times of joint_states and the run_status sequence."""
 
-    def __init__(self, executor: object) -> None:
+    def __init__(self, executor: object, matched: Path | None = None) -> None:
         super().__init__("bench_probe")
         self.state_wall_s: list[float] = []
         self.state_monotonic_s: list[float] = []
         self.statuses: list[dict] = []
         self.done = executor.create_future()
-        self.create_subscription(JointState, "joint_states", self._on_state, TOPICS["joint_states"].qos,
-                                 raw=True)
+        self._states = self.create_subscription(JointState, "joint_states", self._on_state,
+                                                TOPICS["joint_states"].qos, raw=True)
         self.create_subscription(String, "run_status", self._on_status, TOPICS["run_status"].qos)
+        self._matched = matched
+        self._match_timer = self.create_timer(MATCH_POLL_S, self._check_matched) if matched else None
+
+    def _check_matched(self) -> None:
+        """Touch ``matched`` once joint_states has a matched publisher (the simulator's writer), so the
+        bench triggers the run only when no state can reach the graph before this reader."""
+        if self._states.get_publisher_count() >= 1:
+            self._matched.touch()
+            self._match_timer.cancel()
 
     def _on_state(self, _serialized: bytes) -> None:
         self.state_monotonic_s.append(time.monotonic())
@@ -68,11 +79,12 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True, help="JSON written at the end")
     parser.add_argument("--ready", type=Path, required=True, help="file created once subscribed")
+    parser.add_argument("--matched", type=Path, help="file created once joint_states has a matched publisher")
     parser.add_argument("--deadline-s", type=float, default=600.0, help="give up waiting after this")
     args, ros_args = parser.parse_known_args(argv)
     rclpy.init(args=ros_args)
     executor = EventsExecutor()
-    node = Probe(executor)
+    node = Probe(executor, args.matched)
     executor.add_node(node)
     args.ready.touch()
     try:

@@ -73,6 +73,8 @@ SMOKE = RosSettings(repeats=1, dig_duration_s=0.5, rates_hz=(100.0, 1000.0), mem
 def jitter_ms(receipt_monotonic_s: list[float], rate_hz: float) -> tuple[float, float]:
     """(p50, p99) of |period - 1/rate| in ms over consecutive receipt times."""
     periods = np.diff(np.asarray(receipt_monotonic_s, dtype=float))
+    if periods.size == 0:
+        raise RuntimeError(f"the probe received {len(receipt_monotonic_s)} joint_states: no period to measure")
     deviation_ms = np.abs(periods - 1.0 / rate_hz) * 1e3
     return float(np.percentile(deviation_ms, 50)), float(np.percentile(deviation_ms, 99))
 
@@ -181,14 +183,15 @@ def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s
     """One dig through the node graph (excavator_ros.cli.graph.run_dig: recorder, simulator, ik_solver,
     trajectory_generator) plus bench/probe.py, on a leased ROS domain; the figures of the run (module doc)."""
     bag, probe_json, ready = workdir / "bag", workdir / "probe.json", workdir / "probe.ready"
+    matched = workdir / "probe.matched"
     rss = RssSampler()
 
     @contextlib.contextmanager
     def observe(nodes: graph.ProcessGraph, status: graph.Probe) -> Iterator[None]:
         """While the run streams (run_dig's ``attach``): the bench probe has matched joint_states before the
         trigger, RSS is sampled, and the nodes stop only once the probe has seen the end of the run."""
-        nodes.wait_until(lambda: status.node.count_subscribers("joint_states") >= 2, deadline_s,
-                         "the recorder and the bench probe to subscribe joint_states")
+        nodes.wait_until(lambda: status.node.count_subscribers("joint_states") >= 2 and matched.exists(),
+                         deadline_s, "the recorder and the bench probe to subscribe joint_states (matched)")
         if sample_rss:
             rss.start(nodes.nodes["simulator"].popen.pid)
         try:
@@ -198,7 +201,7 @@ def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s
             rss.stop()
 
     with graph.ProcessGraph(workdir / "logs") as nodes:
-        timing = bench_process("probe", ["--out", str(probe_json), "--ready", str(ready),
+        timing = bench_process("probe", ["--out", str(probe_json), "--ready", str(ready), "--matched", str(matched),
                                          "--deadline-s", repr(deadline_s)], nodes.env, workdir / "probe.log")
         try:
             nodes.wait_until(lambda: ready.exists() or timing.poll() is not None, deadline_s, "the bench probe")
