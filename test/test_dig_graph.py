@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -118,61 +116,4 @@ def test_force_condition_reports_the_open_loop_drift(tmp_path: Path) -> None:
     assert summary["peak_power_W"]["total"] == pytest.approx(direct.summary()["peak_power_W"]["total"], rel=MODEL_RTOL)
 
 
-def test_sigint_stops_the_graph_and_leaves_a_readable_bag(tmp_path: Path) -> None:
-    out = tmp_path / "interrupted"
-    proc = subprocess.Popen([EXCAVATOR, "dig", "--profile", PROFILE, "--duration", "30", "--state-rate", "1000",
-                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=_env())
-    deadline = time.monotonic() + DEADLINE_S
-    metadata_or_mcap = lambda: any((out / "bag").glob("*.mcap"))                      # noqa: E731
-    while not metadata_or_mcap() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.2)
-    time.sleep(2.0)                                   # let some samples stream
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=DEADLINE_S)
-    assert proc.returncode == 130, err
-    assert "Traceback" not in err
-    with Reader(out / "bag") as reader:               # closed cleanly: readable without repair
-        topics = {conn.topic for conn in reader.connections}
-    assert "/robot_description" in topics
-
-
-def _child_pids(pid: int) -> list[int]:
-    """Direct children of ``pid`` (Linux /proc; the nodes the CLI started)."""
-    try:
-        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
-    except OSError:
-        return []
-    return [int(p) for p in text.split()]
-
-
-def _node_pid(cli_pid: int, executable: str) -> int | None:
-    for child in _child_pids(cli_pid):
-        try:
-            cmdline = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if f"excavator_ros.nodes.{executable}".encode() in cmdline:
-            return child
-    return None
-
-
-@pytest.mark.skipif(not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists(),
-                    reason="needs /proc/<pid>/task/<pid>/children")
-def test_a_node_that_dies_is_one_error_line_and_a_failed_exit(tmp_path: Path) -> None:
-    out = tmp_path / "crash"
-    proc = subprocess.Popen([EXCAVATOR, "dig", "--profile", PROFILE, "--duration", "30", "--state-rate", "1000",
-                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=_env())
-    deadline = time.monotonic() + DEADLINE_S
-    simulator = None
-    while simulator is None and proc.poll() is None and time.monotonic() < deadline:
-        simulator = _node_pid(proc.pid, "simulator")
-        time.sleep(0.2)
-    assert simulator is not None, "the simulator never started"
-    os.kill(simulator, signal.SIGKILL)               # a process this test started (through the CLI)
-    _, err = proc.communicate(timeout=DEADLINE_S)
-    lines = err.splitlines()
-    assert proc.returncode == 1
-    assert len(lines) == 1 and lines[0].startswith("excavator: error: ") and "simulator" in lines[0], lines
-    assert "Traceback" not in err
+# SIGINT of `excavator dig` and a node dying mid-dig: test/ros/test_faults.py.

@@ -186,8 +186,8 @@ def test_a_node_that_dies_makes_dig_fail_with_one_line(tmp_path: Path) -> None:
     except subprocess.TimeoutExpired:
         dig.kill()
         pytest.fail("excavator dig hangs after its simulator died")
-    lines = [line for line in err.splitlines() if line.startswith("excavator: error:")]
+    lines = err.splitlines()
     assert dig.returncode == 1, err
-    assert len(lines) == 1 and "simulator" in lines[0], err
+    assert len(lines) == 1 and lines[0].startswith("excavator: error:") and "simulator" in lines[0], err
     assert "Traceback" not in err, err
     assert not [pid for pid in descendants(dig.pid) if alive(pid)]
