@@ -307,22 +307,22 @@ def _check_rejected(graph: ProcessGraph, probe: Probe, log: LogWatch, topic: str
     assert done["samples"] == status["samples"] and done["sim_time"] > status["sim_time"]
 
 
-@pytest.mark.xdist_group("bad_messages_simulator")
-@pytest.mark.parametrize("case", list(TRAJECTORY_CASES))
-def test_simulator_rejects_bad_cylinder_trajectory(simulator_graphs, case: str) -> None:
-    graph, probe, log = simulator_graphs["mixed"]
-    mutate, named = TRAJECTORY_CASES[case]
-    good = cylinder_trajectory_msg("medium")
-    _check_rejected(graph, probe, log, "cylinder_trajectory", mutate(good), named, good)
+#: The simulator's two inputs: condition, topic, bad cases, builder of a good message.
+SIMULATOR_INPUTS = {
+    "cylinder_trajectory": ("mixed", TRAJECTORY_CASES, lambda: cylinder_trajectory_msg("medium")),
+    "force_command": ("force", FORCE_CASES, lambda: force_command_msg("medium")),
+}
 
 
 @pytest.mark.xdist_group("bad_messages_simulator")
-@pytest.mark.parametrize("case", list(FORCE_CASES))
-def test_simulator_rejects_bad_force_command(simulator_graphs, case: str) -> None:
-    graph, probe, log = simulator_graphs["force"]
-    mutate, named = FORCE_CASES[case]
-    good = force_command_msg("medium")
-    _check_rejected(graph, probe, log, "force_command", mutate(good), named, good)
+@pytest.mark.parametrize(("topic", "case"), [(topic, case) for topic, (_, cases, _) in SIMULATOR_INPUTS.items()
+                                             for case in cases])
+def test_simulator_rejects_bad_input(simulator_graphs, topic: str, case: str) -> None:
+    condition, cases, good_message = SIMULATOR_INPUTS[topic]
+    graph, probe, log = simulator_graphs[condition]
+    mutate, named = cases[case]
+    good = good_message()
+    _check_rejected(graph, probe, log, topic, mutate(good), named, good)
 
 
 @pytest.mark.xdist_group("bad_messages_simulator")
