@@ -7,7 +7,11 @@ Throughput (real_time_factor 0, states at 100 Hz and 1 kHz, the standard dig)
     messages of the simulator streams in the bag / the same wall time, first-state latency = first
     joint_states - launch of the graph. bag_messages_lost = published (run_status counts) - in the bag.
     Peer: bench/ros_peer.py, one publisher process and one raw EventsExecutor subscriber process, the same
-    topics, types and number of messages, reliable keep_all (the middleware ceiling).
+    topics, types and number of messages, reliable keep_all, published as pre-serialized bytes as the
+    simulator publishes them (the middleware ceiling, ``bare_rclpy_*``); and the same with message objects
+    (``bare_rclpy_objects_*``: what a plain rclpy node reaches). ``ros_rtf_1khz_clock_every_sample``: the
+    top-rate dig again with the simulator's ``clock_rate_hz`` 0 (/clock on every sample instead of at the
+    default 100 Hz of sim time), i.e. what a full-rate sim clock costs the use_sim_time nodes.
 
 Real time (real_time_factor 1.0)
     The probe records ``time.monotonic()`` at the receipt of every joint_states message; the jitter of a
@@ -102,19 +106,21 @@ def wait_all(processes: list[subprocess.Popen], deadline_s: float) -> None:
 
 
 def run_peer(samples: int, rate_hz: float, paced: bool, env: dict[str, str], workdir: Path,
-             deadline_s: float) -> dict[str, object]:
-    """One bare rclpy publisher -> subscriber run; the figures it gives."""
+             deadline_s: float, objects: bool = False) -> dict[str, object]:
+    """One bare rclpy publisher -> subscriber run (``objects``: message objects, else pre-serialized bytes);
+    the figures it gives."""
     sub_json, pub_json = workdir / "peer_sub.json", workdir / "peer_pub.json"
     common = ["--samples", str(samples), "--rate-hz", repr(rate_hz), "--deadline-s", repr(deadline_s)]
     launched = time.time()
     subscriber = bench_process("ros_peer", ["subscribe", *common, "--out", str(sub_json)], env,
                                workdir / "peer_sub.log")
     publisher = bench_process("ros_peer", ["publish", *common, *(["--paced"] if paced else []),
-                                           "--out", str(pub_json)], env, workdir / "peer_pub.log")
+                                           *(["--objects"] if objects else []), "--out", str(pub_json)],
+                              env, workdir / "peer_pub.log")
     wait_all([publisher, subscriber], deadline_s)
     sub, pub = json.loads(sub_json.read_text()), json.loads(pub_json.read_text())
     received = sum(sub["received"].values())
-    wall_s = sub["last_wall_s"] - pub["start_wall_s"]
+    wall_s = sub["last_wall_s"] - sub["first_wall_s"]     # first to last receipt, as for the graph
     p50, p99 = jitter_ms(sub["state_monotonic_s"], rate_hz)
     return {"msgs_per_s": received / wall_s, "rtf": (samples - 1) / rate_hz / wall_s,
             "lost": pub["published"] - received, "first_message_latency_s": sub["first_wall_s"] - launched,
@@ -179,7 +185,7 @@ class RssSampler:
 
 
 def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s: float, deadline_s: float,
-              path_rate_hz: float = 0.0, sample_rss: bool = False) -> GraphRun:
+              path_rate_hz: float = 0.0, sample_rss: bool = False, simulator_params: dict | None = None) -> GraphRun:
     """One dig through the node graph (excavator_ros.cli.graph.run_dig: recorder, simulator, ik_solver,
     trajectory_generator) plus bench/probe.py, on a leased ROS domain; the figures of the run (module doc)."""
     bag, probe_json, ready = workdir / "bag", workdir / "probe.json", workdir / "probe.ready"
@@ -208,7 +214,8 @@ def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s
             launched = time.time()
             run = graph.run_dig(bag, workdir / "logs", duration_s=duration_s, state_rate_hz=rate_hz,
                                 path_rate_hz=path_rate_hz, real_time_factor=real_time_factor, timeout_s=deadline_s,
-                                startup_timeout_s=deadline_s, graph=nodes, attach=observe)
+                                startup_timeout_s=deadline_s, graph=nodes, attach=observe,
+                                simulator_params=simulator_params)
         finally:
             if timing.poll() is None:
                 timing.terminate()
@@ -234,31 +241,44 @@ def median(values: list[float]) -> float:
 
 def throughput(settings: RosSettings) -> dict[str, object]:
     """RTF, messages/s into the bag, lost messages and first-state latency at real_time_factor 0, beside
-    the bare rclpy peer carrying the same messages (module doc)."""
+    the bare rclpy peers carrying the same messages (module doc)."""
     figures: dict[str, object] = {}
     latencies, peer_latencies, lost, peer_lost = [], [], 0, 0
     for rate_hz in settings.rates_hz:
         tag = rate_tag(rate_hz)
-        runs, peers = [], []
+        runs, peers, object_peers = [], [], []
         for _ in range(settings.repeats):
             with tempfile.TemporaryDirectory(prefix="bench_graph_") as workdir:
                 runs.append(run_graph(Path(workdir), rate_hz, 0.0, settings.dig_duration_s, settings.deadline_s))
-            with tempfile.TemporaryDirectory(prefix="bench_peer_") as workdir, \
-                    graph.ProcessGraph(Path(workdir) / "logs") as domain:
-                peers.append(run_peer(round(runs[-1].sim_s * rate_hz) + 1, rate_hz, False, domain.env,
-                                      Path(workdir), settings.deadline_s))
+            samples = round(runs[-1].sim_s * rate_hz) + 1
+            for objects, results in ((False, peers), (True, object_peers)):
+                with tempfile.TemporaryDirectory(prefix="bench_peer_") as workdir, \
+                        graph.ProcessGraph(Path(workdir) / "logs") as domain:
+                    results.append(run_peer(samples, rate_hz, False, domain.env, Path(workdir), settings.deadline_s,
+                                            objects=objects))
         latencies += [run.first_state_wall_s - run.launched_wall_s for run in runs]
         peer_latencies += [peer["first_message_latency_s"] for peer in peers]
         lost += sum(run.lost for run in runs)
-        peer_lost += sum(peer["lost"] for peer in peers)
+        peer_lost += sum(peer["lost"] for peer in peers + object_peers)
         figures[f"ros_rtf_{tag}"] = median([run.sim_s / run.stream_wall_s for run in runs])
         figures[f"bare_rclpy_rtf_{tag}"] = median([peer["rtf"] for peer in peers])
+        figures[f"bare_rclpy_objects_rtf_{tag}"] = median([peer["rtf"] for peer in object_peers])
         figures[f"ros_rtf_over_bare_rclpy_{tag}"] = ratio(figures[f"ros_rtf_{tag}"], figures[f"bare_rclpy_rtf_{tag}"])
         figures[f"pipeline_msgs_per_s_{tag}"] = median([sum(run.in_bag.values()) / run.stream_wall_s
                                                         for run in runs])
         figures[f"bare_rclpy_msgs_per_s_{tag}"] = median([peer["msgs_per_s"] for peer in peers])
+        figures[f"bare_rclpy_objects_msgs_per_s_{tag}"] = median([peer["msgs_per_s"] for peer in object_peers])
         figures[f"bag_messages_lost_{tag}"] = sum(run.lost for run in runs)
-    top = rate_tag(max(settings.rates_hz))
+    top_rate = max(settings.rates_hz)
+    top = rate_tag(top_rate)
+    # the same top-rate dig with /clock on every sample (clock_rate_hz 0): what the /clock rate costs
+    every = []
+    for _ in range(settings.repeats):
+        with tempfile.TemporaryDirectory(prefix="bench_graph_") as workdir:
+            every.append(run_graph(Path(workdir), top_rate, 0.0, settings.dig_duration_s, settings.deadline_s,
+                                   simulator_params={"clock_rate_hz": 0.0}))
+    lost += sum(run.lost for run in every)
+    figures[f"ros_rtf_{top}_clock_every_sample"] = median([run.sim_s / run.stream_wall_s for run in every])
     figures["pipeline_msgs_per_s"] = figures[f"pipeline_msgs_per_s_{top}"]
     figures["bare_rclpy_msgs_per_s"] = figures[f"bare_rclpy_msgs_per_s_{top}"]
     figures["pipeline_over_bare_rclpy"] = ratio(figures["pipeline_msgs_per_s"], figures["bare_rclpy_msgs_per_s"])

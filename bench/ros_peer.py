@@ -2,11 +2,17 @@
 
 The peer of the ROS pipeline benchmark (issue 6). One process publishes, per state sample, the same
 messages as the simulator (``excavator_ros.nodes.common.SIMULATOR_STREAMS`` with the types and QoS of
-its topic table: ``/clock``, three ``sensor_msgs/JointState``, one ``geometry_msgs/PoseStamped``, five
+its topic table: ``/clock`` on the samples the simulator's default ``clock_rate_hz`` picks
+(``clock_samples``), three ``sensor_msgs/JointState``, one ``geometry_msgs/PoseStamped``, five
 ``geometry_msgs/WrenchStamped``), reliable and keep_all, as fast as the middleware takes them; another
 process receives them raw (serialized, as the bag recorder does) with ``rclpy.experimental.EventsExecutor``
 and counts them. No model, no bag writing, no flow control beyond what reliable keep_all gives: what
 this pair reaches is the most any node graph on this machine can move.
+
+The messages are serialized before the clock starts (rclpy ``serialize_message``) and published as bytes
+(``Publisher.publish(bytes)``), as the simulator publishes its pre-serialized rows: the ceiling of the
+middleware itself. ``--objects`` publishes message objects instead, refilled per sample (what a plain
+rclpy node does; the serialization then happens inside ``publish``).
 
 With ``--paced`` the publisher sends sample ``i`` at ``start + i / rate`` by the wall clock (absolute
 deadlines, paced as the simulator paces: ``excavator_ros.nodes.common.wait_until`` with the simulator's
@@ -16,8 +22,8 @@ simulator, so both jitter figures come from the same computation.
 
 Run by bench/ros_bench.py (each process on the harness's own ROS_DOMAIN_ID, localhost discovery)::
 
-    python -m bench.ros_peer subscribe --samples N --out sub.json
-    python -m bench.ros_peer publish --samples N --rate-hz R [--paced] --out pub.json
+    python -m bench.ros_peer subscribe --samples N --rate-hz R --out sub.json
+    python -m bench.ros_peer publish --samples N --rate-hz R [--paced] [--objects] --out pub.json
 
 Both write a JSON of wall-clock times (``time.time()``, one clock for both processes) and counts.
 """
@@ -30,11 +36,13 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -44,13 +52,15 @@ from excavator_ros.nodes.common import (
     SIMULATOR_STREAMS,
     STREAM_QOS,
     TOPICS,
+    clock_samples,
     node_defaults,
     time_msg,
     wait_until,
 )
 
-#: The simulator's pacing (config/nodes.yaml), so the paced peer is paced the same way.
+#: The simulator's pacing and /clock rate (config/nodes.yaml), so the peer paces and clocks the same way.
 SPIN_WAIT_S = node_defaults("simulator")["spin_wait_s"]
+CLOCK_RATE_HZ = node_defaults("simulator")["clock_rate_hz"]
 
 # JointState channel names per topic; every other stream carries no names.
 JOINT_STATE_NAMES: dict[str, tuple[str, ...]] = {
@@ -98,6 +108,16 @@ def fill(msg: object, sample: int, rate_hz: float) -> None:
         msg.wrench.torque.y = value
 
 
+def clock_mask(samples: int, rate_hz: float) -> list[bool]:
+    """The samples that carry /clock, as the simulator picks them at its default clock_rate_hz."""
+    return clock_samples(np.arange(samples) / rate_hz, CLOCK_RATE_HZ).tolist()
+
+
+def expected_messages(samples: int, rate_hz: float) -> int:
+    """Messages of ``samples`` state samples: one per state topic each, plus the /clock samples."""
+    return samples * (len(STREAMED_TOPICS) - 1) + sum(clock_mask(samples, rate_hz))
+
+
 class PeerPublisher(Node):
     """Publishes ``samples`` samples of every streamed topic once every topic has a subscriber."""
 
@@ -113,21 +133,41 @@ class PeerPublisher(Node):
                 raise TimeoutError(f"no subscriber matched within {deadline_s} s")
             time.sleep(0.01)
 
-    def publish_all(self, samples: int, rate_hz: float, paced: bool, ack_timeout_s: float) -> dict:
+    def serialized(self, samples: int, rate_hz: float) -> dict[str, list[bytes]]:
+        """Every message of the run, serialized (outside the timing)."""
+        out = {}
+        for topic, (_, msg) in self.pubs.items():
+            rows = []
+            for sample in range(samples):
+                fill(msg, sample, rate_hz)
+                rows.append(serialize_message(msg))
+            out[topic] = rows
+        return out
+
+    def publish_all(self, samples: int, rate_hz: float, paced: bool, objects: bool, ack_timeout_s: float) -> dict:
+        with_clock = clock_mask(samples, rate_hz)
+        rows = None if objects else self.serialized(samples, rate_hz)
+        topics = [(topic, pub, msg, None if rows is None else rows[topic]) for topic, (pub, msg) in self.pubs.items()]
+        state_topics, clock = topics[1:], topics[0]
         start = time.time()
         start_perf = time.perf_counter()
         never = threading.Event()
+        published = 0
         for sample in range(samples):
             if paced:
                 wait_until(start_perf + sample / rate_hz, never, SPIN_WAIT_S)
-            for pub, msg in self.pubs.values():
-                fill(msg, sample, rate_hz)
-                pub.publish(msg)
-        published = time.time()
+            for _, pub, msg, data in ([clock] if with_clock[sample] else []) + state_topics:
+                if data is None:
+                    fill(msg, sample, rate_hz)
+                    pub.publish(msg)
+                else:
+                    pub.publish(data[sample])
+                published += 1
+        published_wall_s = time.time()
         acked = all(pub.wait_for_all_acked(rclpy.duration.Duration(seconds=ack_timeout_s))
                     for pub, _ in self.pubs.values())
-        return {"start_wall_s": start, "published_wall_s": published, "acked_wall_s": time.time(),
-                "all_acked": acked, "published": samples * len(self.pubs)}
+        return {"start_wall_s": start, "published_wall_s": published_wall_s, "acked_wall_s": time.time(),
+                "all_acked": acked, "published": published}
 
 
 class PeerSubscriber(Node):
@@ -162,14 +202,14 @@ def run_publisher(args: argparse.Namespace) -> dict:
     node = PeerPublisher()
     try:
         node.wait_for_subscribers(args.deadline_s)
-        return node.publish_all(args.samples, args.rate_hz, args.paced, args.deadline_s)
+        return node.publish_all(args.samples, args.rate_hz, args.paced, args.objects, args.deadline_s)
     finally:
         node.destroy_node()
 
 
 def run_subscriber(args: argparse.Namespace) -> dict:
     executor = EventsExecutor()
-    node = PeerSubscriber(args.samples * len(STREAMED_TOPICS), executor)
+    node = PeerSubscriber(expected_messages(args.samples, args.rate_hz), executor)
     executor.add_node(node)
     try:
         executor.spin_until_future_complete(node.done, timeout_sec=args.deadline_s)
@@ -187,6 +227,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--samples", type=int, required=True, help="state samples (messages per topic)")
     parser.add_argument("--rate-hz", type=float, default=1000.0, help="state rate for the sim-time stamps")
     parser.add_argument("--paced", action="store_true", help="publish at --rate-hz by the wall clock")
+    parser.add_argument("--objects", action="store_true", help="publish message objects, not pre-serialized bytes")
     parser.add_argument("--deadline-s", type=float, default=120.0, help="give up waiting after this")
     parser.add_argument("--out", type=Path, required=True, help="JSON written at the end")
     args = parser.parse_args(argv)

@@ -15,6 +15,7 @@
     robot_description: ""        # URDF text instead of urdf_file (as robot_state_publisher takes it)
     condition: "mixed"           # mixed: follow cylinder_trajectory; force: integrate force_command
     state_rate_hz: 100.0         # rate of the state topics (sim time), >= 1000 supported
+    clock_rate_hz: 100.0         # /clock rate in sim time (first sample of each period + last of a run); 0.0: every sample
     physics_rate_hz: 1000.0      # largest internal RK4 step is 1/physics_rate_hz (force condition)
     real_time_factor: 1.0        # 1.0: paced by the wall clock; 0.0: as fast as the subscribers take it
     spin_wait_s: 0.0003          # pacing: sleep until this long before each sample's deadline, busy-wait the rest

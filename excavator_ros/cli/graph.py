@@ -346,7 +346,7 @@ def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", p
                                      "metadata_json": json.dumps(dict(metadata or {}))})
         nodes.start("simulator", sim)
         if condition == "mixed":
-            nodes.start("ik_solver", dict(config, use_sim_time=True))
+            nodes.start("ik_solver", config)          # stamps its output with the path's: no clock needed
         streams = stream_topics_resolved(resolved_ns)
         nodes.wait_until(lambda: matched(probe.status("recorder_status"), streams), startup_timeout_s,
                          "the recorder to match every simulator stream")

@@ -106,6 +106,26 @@ RECORDED_BY_DEFAULT = ("robot_description", "bucket_tip_path", "cylinder_traject
                        "run_status", *SIMULATOR_STREAMS)
 
 
+def clock_samples(t: np.ndarray, clock_rate_hz: float) -> np.ndarray:
+    """Which samples of a run (sim times ``t``, increasing) also publish ``/clock``, as a bool mask.
+
+    ``clock_rate_hz`` 0: every sample. Otherwise the first sample of each clock period (``1/clock_rate_hz``
+    of sim time from the run's first sample) and the run's last sample, so the sim clock starts and ends
+    exactly with the run and never steps by more than one clock period plus one state period. With
+    ``clock_rate_hz`` >= the state rate this is every sample (as rosbag2's ``play --clock`` and Gazebo's
+    ``publish_rate``, the /clock rate is a choice of its own: every use_sim_time node pays for each one).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    if clock_rate_hz <= 0.0 or t.size < 2:
+        return np.ones(t.shape, dtype=bool)
+    period_index = np.floor((t - t[0]) * clock_rate_hz + 1e-9)
+    mask = np.empty(t.shape, dtype=bool)
+    mask[0] = True
+    mask[1:] = period_index[1:] > period_index[:-1]
+    mask[-1] = True
+    return mask
+
+
 # ---------------------------------------------------------------------------------------- orientation
 def pitch_quaternion(phi: np.ndarray) -> np.ndarray:
     """(..., 4) quaternions [x, y, z, w] of a rotation by ``phi`` about (0, -1, 0)."""

@@ -44,6 +44,7 @@ from excavator_ros.io.topics import (  # noqa: F401  (re-exported: the nodes' an
     SIMULATOR_STREAMS,
     STATE_TOPICS,
     MessageError,
+    clock_samples,
     first_bad,
     pitch_quaternion,
     quaternion_pitch,

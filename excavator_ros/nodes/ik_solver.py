@@ -3,7 +3,10 @@
 Subscribes ``bucket_tip_path`` (nav_msgs/Path, transient_local: the trajectory_generator's or any other
 publisher's) and publishes, latched, ``cylinder_trajectory``: trajectory_msgs/JointTrajectory over
 ``boom_cylinder, stick_cylinder, bucket_cylinder`` with positions = lengths c (m), velocities = rates
-(m/s), accelerations (m/s^2) and time_from_start = pose stamp - first pose stamp (s).
+(m/s), accelerations (m/s^2) and time_from_start = pose stamp - first pose stamp (s). Its
+``header.stamp`` is the path's (derived data keeps the stamp of what it was computed from), so the node
+reads no clock and needs no ``use_sim_time``: it never subscribes ``/clock``, which costs every
+use_sim_time node a callback per sim clock tick.
 
 The conversion is :func:`excavator_ros.model.conditions.displacement` on the whole path at once: inverse
 kinematics (eqs. 7-12, 16-17, with the one spline derivative rule of TipPath) and the cylinder maps
@@ -59,7 +62,7 @@ class IkSolver(Node):
             self.get_logger().error(f"bucket_tip_path rejected: {exc}")
             return
         out = joint_trajectory_message(self.arm.cylinder_names, motion.t - motion.t[0],
-                                       self.get_clock().now().to_msg(), positions=motion.c, velocities=motion.cd,
+                                       msg.header.stamp, positions=motion.c, velocities=motion.cd,
                                        accelerations=motion.cdd)
         self._publisher.publish(out)
         self.converted += 1

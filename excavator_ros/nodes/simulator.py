@@ -18,8 +18,9 @@ on ``robot_description``. Two conditions (parameter ``condition``):
     :func:`excavator_ros.model.conditions.force` (RK4, step <= 1/``physics_rate_hz``, eq. (4) load coupled to
     the simulated tip), reported at ``state_rate_hz`` and evaluated like a mixed run (pins, power).
 
-Streaming. Each sample publishes ``/clock`` and then one message on every state topic, all stamped with
-the same sim time (header.stamp): joint_states (rad, rad/s, effort N m), cylinder_states (m, m/s, effort
+Streaming. Each sample publishes one message on every state topic, all stamped with the same sim time
+(header.stamp), preceded by ``/clock`` on the first sample of each clock period (``clock_rate_hz`` of sim
+time, 0.0: every sample) and on the run's last sample (:func:`excavator_ros.io.topics.clock_samples`): joint_states (rad, rad/s, effort N m), cylinder_states (m, m/s, effort
 N), cylinder_power (names = the cylinder names + ``total``; effort = power |F cdot| in W, eqs. 5-6;
 position = energy in J since the start of the run; velocity empty), bucket_tip (PoseStamped in base_link,
 orientation = bucket angle about (0, -1, 0)), digging_force (eq. 4 resistance on the bucket at the tip)
@@ -32,8 +33,8 @@ starts a new one.
 Pacing and flow control. ``real_time_factor`` 1.0 paces samples by the wall clock (2.0: twice as fast):
 the streaming thread sleeps until ``spin_wait_s`` before each sample's deadline and busy-waits the rest
 (:func:`excavator_ros.nodes.common.wait_until`), so a late wake-up of the sleep does not delay the sample.
-0.0 streams as fast as the subscribers take it. The messages of a run are built once and only refilled
-per sample (:class:`RunStream`). No sample is lost in either mode: all publishers are reliable + keep_all,
+0.0 streams as fast as the subscribers take it. The messages of a run are serialized vectorised and
+published as CDR bytes (:class:`RunStream`). No sample is lost in either mode: all publishers are reliable + keep_all,
 so DDS keeps every sample until each reliable reader has it, and the writer blocks when its history is
 full (the recorder's bag count equals ``published``: test/ros). A bounded in-flight window on top is
 optional: with ``inflight_window`` N > 0, every N samples the simulator waits until every matched
@@ -55,20 +56,16 @@ run that starts clears ``error``.
 """
 from __future__ import annotations
 
-import array
 import threading
 import time
-from collections.abc import Callable
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from excavator_ros.io import cdr
 from excavator_ros.model import conditions, cylinders, kinematics, pipeline
 from excavator_ros.model.kinematics import ReachError
 from excavator_ros.model.trajectories import sample_count, spline
@@ -79,6 +76,7 @@ from excavator_ros.nodes.common import (
     SIMULATOR_STREAMS,
     TOPICS,
     Param,
+    clock_samples,
     declare,
     final_log,
     json_status,
@@ -87,7 +85,6 @@ from excavator_ros.nodes.common import (
     node_defaults,
     node_main,
     pitch_quaternion,
-    split_ns,
     trajectory_arrays,
     wait_until,
 )
@@ -104,6 +101,8 @@ PARAMS = (
           "force_command.", choices=tuple(CONDITION_INPUTS)),
     Param("state_rate_hz", DEFAULTS["state_rate_hz"], "Rate of the state topics (samples per sim second).",
           range=(1.0, 1.0e5)),
+    Param("clock_rate_hz", DEFAULTS["clock_rate_hz"], "Rate of /clock in sim time (the first sample of each "
+          "clock period and the last of each run); 0.0: every state sample.", range=(0.0, 1.0e5)),
     Param("physics_rate_hz", DEFAULTS["physics_rate_hz"], "Internal integration rate of the force condition "
           "(largest RK4 step = 1/physics_rate_hz).", range=(1.0, 1.0e6)),
     Param("real_time_factor", DEFAULTS["real_time_factor"], "Sim seconds per wall second; 0.0: as fast as the "
@@ -122,119 +121,94 @@ PARAMS = (
 
 
 class RunStream:
-    """The messages of one computed run, refilled sample by sample from flat float64 columns.
+    """The messages of one computed run, serialized vectorised (:mod:`excavator_ros.io.cdr`) and published
+    as CDR bytes.
 
-    One message per topic is built once (:func:`_templates`) and only its stamp and numbers change per
-    sample. Each column is one flat ``array.array("d")`` of the (N, k) values converted once: row ``i`` is
-    the slice ``[k i, k (i + 1))``, which a JointState float64[] field takes as is (no per-sample
-    conversion), and the run costs 8 bytes per number (not a Python float object each).
+    Per topic, one template message (names, frame ids: :func:`_fixed_fields`) with sentinels in its number
+    slots gives the byte layout (:func:`excavator_ros.io.cdr.layout`); the rows of ``CHUNK_SAMPLES`` samples at a time are then written by numpy from the result's columns
+    (:func:`_columns`) and published as bytes, byte for byte what publishing the message objects would
+    send. Chunks are built as the stream reaches them, so a long run never holds all its bytes at once.
     """
 
-    def __init__(self, arm, result: pipeline.DigResult, start_time: float) -> None:
+    def __init__(self, arm, result: pipeline.DigResult, start_time: float, clock_rate_hz: float = 0.0) -> None:
         self.t = start_time + (result.t - result.t[0])
-        self.sec, self.nsec = split_ns(self.t)
+        self.clock_mask = clock_samples(result.t, clock_rate_hz)
+        ns = np.rint(self.t * 1e9).astype(np.int64)
+        self._sec, self._nanosec = np.divmod(ns, 1_000_000_000)
         self.size = result.t.size
-        self.messages = _templates(arm)
-        m = self.messages
-        fills = {
-            "joint_states": _joint_fill(m["joint_states"], result.q, result.qd, result.tau),
-            "cylinder_states": _joint_fill(m["cylinder_states"], result.c, result.cd, result.cylinder_force),
-            "cylinder_power": _joint_fill(m["cylinder_power"], np.column_stack((result.cylinder_energy, result.energy)),
-                                          None, np.column_stack((result.power, result.total_power))),
-            "bucket_tip": _pose_fill(m["bucket_tip"], result.tip_xz, result.q.sum(axis=-1)),
-            "digging_force": _planar_force_fill(m["digging_force"], result.digging_force_xz),
-            "bucket_load": _planar_force_fill(m["bucket_load"], result.bucket_load_xz),
-        }
-        rotation = kinematics.transforms(arm, result.q)[..., :3, :3]          # (N, 3 bodies, 3, 3)
-        for body, (pin, topic) in enumerate(PIN_TOPICS.items()):
-            wrench = result.pin_force[pin]                                      # (N, 6) base_link axes
-            to_body = rotation[:, body]                                         # R^T: into the body frame
-            fills[topic] = _wrench_fill(m[topic], np.einsum("nji,nj->ni", to_body, wrench[:, :3]),
-                                        np.einsum("nji,nj->ni", to_body, wrench[:, 3:]))
-        self._fills = [(topic, m[topic], fills[topic]) for topic in SIMULATOR_STREAMS if topic != "/clock"]
+        self._columns = _columns(arm, result)
+        fixed = _fixed_fields(arm)
+        self._layouts = {topic: cdr.layout(TOPICS[topic].msgtype, fixed[topic],
+                                           {path: np.shape(v)[1] if np.ndim(v) == 2 else 0 for path, v in cols.items()})
+                         for topic, cols in self._columns.items()}
+        self._chunk_start = -1
+        self._chunk: list[tuple[str, cdr.SerializedStream]] = []
 
-    def publish(self, i: int, publishers: dict) -> None:
-        """Publish sample ``i``: /clock first, then every state topic (SIMULATOR_STREAMS order)."""
-        sec, nsec = self.sec[i], self.nsec[i]
-        clock = self.messages["/clock"]
-        clock.clock.sec, clock.clock.nanosec = sec, nsec
-        publishers["/clock"].publish(clock)
-        for topic, msg, fill in self._fills:
-            stamp = msg.header.stamp
-            stamp.sec, stamp.nanosec = sec, nsec
-            fill(i)
-            publishers[topic].publish(msg)
+    def serialized(self, start: int, stop: int) -> list[tuple[str, cdr.SerializedStream]]:
+        """The CDR bytes of samples ``start:stop`` for every stream topic (SIMULATOR_STREAMS order)."""
+        sec, nanosec = self._sec[start:stop], self._nanosec[start:stop]
+        return [(topic, cdr.SerializedStream(self._layouts[topic].rows(
+                    sec, nanosec, {path: values[start:stop] for path, values in self._columns[topic].items()})))
+                for topic in SIMULATOR_STREAMS]
+
+    def publish(self, i: int, publishers: dict) -> bool:
+        """Publish sample ``i``: /clock first (if ``clock_mask[i]``), then every state topic
+        (SIMULATOR_STREAMS order); True when /clock was published."""
+        start = i - i % CHUNK_SAMPLES
+        if start != self._chunk_start:
+            self._chunk = [(publishers[topic], rows) for topic, rows in
+                           self.serialized(start, min(start + CHUNK_SAMPLES, self.size))]
+            self._chunk_start = start
+        row = i - start
+        clock = bool(self.clock_mask[i])
+        for publisher, rows in self._chunk[0 if clock else 1:]:
+            publisher.publish(rows.message(row))
+        return clock
 
 
-def _flat(values: np.ndarray) -> array.array:
-    """(N, k) values as one flat float64 array.array (see RunStream)."""
-    return array.array("d", np.ascontiguousarray(values, dtype=np.float64).tobytes())
+#: Samples serialized at once by RunStream (bounds the bytes held; about 1 kB per sample for all topics).
+CHUNK_SAMPLES = 1024
 
 
-def _joint_fill(msg: JointState, position: np.ndarray, velocity: np.ndarray | None,
-                effort: np.ndarray) -> Callable[[int], None]:
-    """Sample filler of a JointState; ``velocity`` None leaves it empty."""
-    width = position.shape[1]
-    position, effort = _flat(position), _flat(effort)
-    velocity = None if velocity is None else _flat(velocity)
-
-    def fill(i: int) -> None:
-        row = slice(width * i, width * (i + 1))
-        msg.position = position[row]
-        if velocity is not None:
-            msg.velocity = velocity[row]
-        msg.effort = effort[row]
-    return fill
-
-
-def _pose_fill(msg: PoseStamped, tip_xz: np.ndarray, phi: np.ndarray) -> Callable[[int], None]:
-    """Sample filler of the bucket_tip pose: position (x, 0, z), orientation = phi about (0, -1, 0) (its x
-    and z components are 0, set once by the template)."""
-    xz = _flat(tip_xz)
-    yw = _flat(pitch_quaternion(phi)[:, [1, 3]])
-    position, orientation = msg.pose.position, msg.pose.orientation
-
-    def fill(i: int) -> None:
-        position.x, position.z = xz[2 * i:2 * i + 2]
-        orientation.y, orientation.w = yw[2 * i:2 * i + 2]
-    return fill
-
-
-def _planar_force_fill(msg: WrenchStamped, force_xz: np.ndarray) -> Callable[[int], None]:
-    """Sample filler of a force (x, 0, z) at the tip, torque zero (set once by the template)."""
-    xz = _flat(force_xz)
-    force = msg.wrench.force
-
-    def fill(i: int) -> None:
-        force.x, force.z = xz[2 * i:2 * i + 2]
-    return fill
+def _columns(arm, result: pipeline.DigResult) -> dict[str, dict[str, np.ndarray]]:
+    """Topic -> {message field path: (N,) scalar or (N, k) sequence values} of a run (module docstring)."""
+    power_channels = {"position": np.column_stack((result.cylinder_energy, result.energy)),
+                      "effort": np.column_stack((result.power, result.total_power))}
+    phi = result.q.sum(axis=-1)
+    quaternion = pitch_quaternion(phi)
+    out = {
+        "/clock": {},
+        "joint_states": {"position": result.q, "velocity": result.qd, "effort": result.tau},
+        "cylinder_states": {"position": result.c, "velocity": result.cd, "effort": result.cylinder_force},
+        "cylinder_power": power_channels,
+        "bucket_tip": {"pose.position.x": result.tip_xz[:, 0], "pose.position.z": result.tip_xz[:, 1],
+                       "pose.orientation.y": quaternion[:, 1], "pose.orientation.w": quaternion[:, 3]},
+        "digging_force": {"wrench.force.x": result.digging_force_xz[:, 0],
+                          "wrench.force.z": result.digging_force_xz[:, 1]},
+        "bucket_load": {"wrench.force.x": result.bucket_load_xz[:, 0],
+                        "wrench.force.z": result.bucket_load_xz[:, 1]},
+    }
+    rotation = kinematics.transforms(arm, result.q)[..., :3, :3]          # (N, 3 bodies, 3, 3)
+    for body, (pin, topic) in enumerate(PIN_TOPICS.items()):
+        wrench = result.pin_force[pin]                                      # (N, 6) base_link axes
+        to_body = rotation[:, body]                                         # R^T: into the body frame
+        force = np.einsum("nji,nj->ni", to_body, wrench[:, :3])
+        torque = np.einsum("nji,nj->ni", to_body, wrench[:, 3:])
+        out[topic] = {f"wrench.{part}.{axis}": values[:, k] for part, values in (("force", force), ("torque", torque))
+                      for k, axis in enumerate("xyz")}
+    return out
 
 
-def _wrench_fill(msg: WrenchStamped, force: np.ndarray, torque: np.ndarray) -> Callable[[int], None]:
-    """Sample filler of a full wrench (N, 3) force and (N, 3) torque."""
-    force_flat, torque_flat = _flat(force), _flat(torque)
-    f, m = msg.wrench.force, msg.wrench.torque
-
-    def fill(i: int) -> None:
-        f.x, f.y, f.z = force_flat[3 * i:3 * i + 3]
-        m.x, m.y, m.z = torque_flat[3 * i:3 * i + 3]
-    return fill
-
-
-def _templates(arm) -> dict:
-    """One reusable message per stream topic, with names and frames set."""
-    out = {"/clock": Clock()}
+def _fixed_fields(arm) -> dict[str, dict[str, object]]:
+    """Topic -> {field path: value} of the fields that are the same in every sample (names, frames)."""
+    out = {"/clock": {}}
     for topic, names in (("joint_states", arm.joint_names), ("cylinder_states", arm.cylinder_names),
                          ("cylinder_power", (*arm.cylinder_names, POWER_TOTAL))):
-        out[topic] = JointState(name=list(names))
-    out["bucket_tip"] = PoseStamped()
-    out["bucket_tip"].header.frame_id = BASE_FRAME
-    for topic in ("digging_force", "bucket_load"):
-        out[topic] = WrenchStamped()
-        out[topic].header.frame_id = BASE_FRAME
+        out[topic] = {"name": list(names)}
+    for topic in ("bucket_tip", "digging_force", "bucket_load"):
+        out[topic] = {"header.frame_id": BASE_FRAME}
     for body, topic in zip(arm.link_names, PIN_TOPICS.values()):
-        out[topic] = WrenchStamped()
-        out[topic].header.frame_id = body
+        out[topic] = {"header.frame_id": body}
     return out
 
 
@@ -253,7 +227,8 @@ class Simulator(Node):
         self._next_time = 0.0
         self._status = {"state": "idle", "run": 0, "samples": 0, "sent": 0, "sim_time": 0.0,
                         "condition": self.condition, "rejected": 0}
-        self._published_samples = 0      # samples streamed since start: one message per stream topic each
+        self._published_samples = 0      # samples streamed since start: one message per state topic each
+        self._published_clock = 0        # /clock messages since start (clock_rate_hz)
         self._status_pub = self.create_publisher(String, "run_status", TOPICS["run_status"].qos)
         description = self.create_publisher(String, "robot_description", TOPICS["robot_description"].qos)
         description.publish(String(data=self.arm.urdf_text))
@@ -312,7 +287,7 @@ class Simulator(Node):
     def _start(self, result: pipeline.DigResult) -> None:
         """Abort the running run (if any) and stream ``result`` as the next run, in the worker thread."""
         self._halt()
-        stream = RunStream(self.arm, result, self._next_time)
+        stream = RunStream(self.arm, result, self._next_time, self.p["clock_rate_hz"])
         self._update(state="running", run=self._status["run"] + 1, samples=stream.size, sent=0, error=None)
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._run, args=(stream, self._stop), daemon=True)
@@ -375,9 +350,10 @@ class Simulator(Node):
                 break
             if not self.context.ok():
                 return
-            stream.publish(i, self.streams)
+            clock = stream.publish(i, self.streams)
             with self._lock:
                 self._published_samples += 1
+                self._published_clock += clock
                 self._status["sent"] = i + 1
                 self._status["sim_time"] = stream.t[i]
             self._next_time = stream.t[i] + period
@@ -421,13 +397,14 @@ class Simulator(Node):
             return
         with self._lock:
             status = {k: v for k, v in self._status.items() if v is not None}
-            status["published"] = dict.fromkeys(SIMULATOR_STREAMS, self._published_samples)
+            status["published"] = {**dict.fromkeys(SIMULATOR_STREAMS, self._published_samples),
+                                   "/clock": self._published_clock}
         self._status_pub.publish(String(data=json_status(**status)))
 
     def destroy_node(self) -> None:
         self._halt()
         final_log(self, f"stopped; published {self._published_samples} messages on each of "
-                        f"{', '.join(SIMULATOR_STREAMS)}")
+                        f"{', '.join(ACKED_STREAMS)} and {self._published_clock} on /clock")
         super().destroy_node()
 
 

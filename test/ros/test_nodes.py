@@ -113,10 +113,11 @@ def test_ik_solver_converts_a_foreign_path_and_rejects_bad_ones(graph, probe, ar
     graph.start("ik_solver")
     trajectories_out = probe.subscribe("cylinder_trajectory")
     path = trajectories.paper_path(arm.cfg, "medium", 2.0, 50.0)
-    good = common.path_message(path, TimeMsg())
+    good = common.path_message(path, TimeMsg(sec=41, nanosec=5))
     probe.publish("bucket_tip_path", good)             # the test is the foreign publisher
     msg = wait_for(graph, lambda: trajectories_out and trajectories_out[0], "cylinder_trajectory")
     assert list(msg.joint_names) == list(arm.cylinder_names)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (41, 5)    # the path's stamp: no clock read
     data = common.trajectory_arrays("cylinder_trajectory", msg, arm.cylinder_names,
                                     ("positions", "velocities", "accelerations"))
     motion = conditions.displacement(arm, path)
@@ -244,6 +245,30 @@ def test_simulator_streams_the_mixed_condition(graph, probe_factory, arm):
     clock = np.array([common.seconds(m.clock) for m in streams["/clock"]])
     assert clock.size == 2 * n
     np.testing.assert_allclose(clock[n:] - clock[n - 1], motion.t + 1.0 / rate, atol=1e-9)  # sim time goes on
+    stop_all_cleanly(graph)
+
+
+def test_simulator_clock_rate_thins_clock_only(graph, probe_factory, arm):
+    """clock_rate_hz below the state rate: /clock on the first sample of each clock period and the last,
+    every state topic on every sample, run_status ``published`` counting each topic."""
+    rate, clock_rate = 400.0, 50.0
+    graph.start("simulator", {"state_rate_hz": rate, "clock_rate_hz": clock_rate, "real_time_factor": 0.0,
+                              "wait_for_subscribers": 1})
+    probe = probe_factory()
+    streams = {topic: probe.subscribe(topic) for topic in SIMULATOR_STREAMS}
+    probe.subscribe("run_status")
+    wait_for(graph, lambda: probe.status("run_status"), "run_status")
+    motion = conditions.displacement(arm, trajectories.paper_path(arm.cfg, "medium", 0.6, rate))
+    probe.publish("cylinder_trajectory", _cylinder_trajectory(arm, motion))
+    done = wait_for(graph, lambda: (s := probe.status("run_status")) and s["state"] == "complete" and s, "run")
+    mask = common.clock_samples(motion.t, clock_rate)
+    assert 0 < mask.sum() < motion.t.size
+    assert len(streams["/clock"]) == done["published"]["/clock"] == mask.sum()
+    clock = np.array([common.seconds(m.clock) for m in streams["/clock"]])
+    np.testing.assert_allclose(clock, motion.t[mask], atol=1e-9)
+    for topic in SIMULATOR_STREAMS[1:]:
+        assert len(streams[topic]) == done["published"][topic] == motion.t.size, topic
+        np.testing.assert_allclose(_stamps(streams[topic]), motion.t, atol=1e-9)
     stop_all_cleanly(graph)
 
 
