@@ -6,10 +6,14 @@ once its subscriptions exist). It records
 * the receipt time of every ``joint_states`` message (raw subscription: no deserialisation, so the
   probe adds as little as possible to the timing it measures), both ``time.time()`` (one clock shared
   with the harness, for the start -> first state latency) and ``time.monotonic()`` (for the periods);
-* every ``run_status`` (latched JSON, transient_local subscription) with its receipt time;
+* every ``run_status`` and ``recorder_status`` (latched JSON, transient_local subscriptions) with its
+  receipt time;
 
-and ends when ``run_status`` reports ``complete`` or ``error`` (or at ``--deadline-s``), writing
-everything to ``--out`` as JSON. Jitter is computed from the monotonic receipt times by the harness.
+and ends once ``run_status`` reported ``complete`` (and a ``recorder_status`` shows every message of it in
+the bag: ``excavator_ros.cli.graph.recorded_all``) or ``error``, or at ``--deadline-s``, writing everything
+to ``--out`` as JSON. ``bag_complete_wall_s`` is the receipt time of that first covering recorder_status:
+the end of a run as the bag sees it (the recorder publishes its status every ``status_period_s``, which
+the bench sets to a few ms). Jitter is computed from the monotonic receipt times by the harness.
 """
 from __future__ import annotations
 
@@ -25,6 +29,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from excavator_ros.cli.graph import recorded_all
 from excavator_ros.nodes.common import TOPICS
 
 FINAL_STATES = ("complete", "error")
@@ -40,10 +45,14 @@ class Probe(Node):
         self.state_wall_s: list[float] = []
         self.state_monotonic_s: list[float] = []
         self.statuses: list[dict] = []
+        self.final: dict | None = None                 # the complete / error run_status
+        self.recorder: dict | None = None              # the latest recorder_status
+        self.bag_complete_wall_s: float | None = None
         self.done = executor.create_future()
         self._states = self.create_subscription(JointState, "joint_states", self._on_state,
                                                 TOPICS["joint_states"].qos, raw=True)
         self.create_subscription(String, "run_status", self._on_status, TOPICS["run_status"].qos)
+        self.create_subscription(String, "recorder_status", self._on_recorder, TOPICS["recorder_status"].qos)
         self._matched = matched
         self._match_timer = self.create_timer(MATCH_POLL_S, self._check_matched) if matched else None
 
@@ -66,13 +75,31 @@ class Probe(Node):
         except json.JSONDecodeError:
             status["status"] = {"state": "unparsable", "data": msg.data}
         self.statuses.append(status)
-        if status["status"].get("state") in FINAL_STATES and not self.done.done():
-            self.done.set_result(True)
+        if status["status"].get("state") in FINAL_STATES and self.final is None:
+            self.final = status["status"]
+        self._check_done(status["wall_s"])
+
+    def _on_recorder(self, msg: String) -> None:
+        now = time.time()
+        try:
+            self.recorder = json.loads(msg.data)
+        except json.JSONDecodeError:
+            return
+        self._check_done(now)
+
+    def _check_done(self, now: float) -> None:
+        if self.final is None or self.done.done():
+            return
+        if self.final.get("state") == "complete" and self.bag_complete_wall_s is None:
+            if not recorded_all(self.recorder, self.final, "/"):
+                return
+            self.bag_complete_wall_s = now
+        self.done.set_result(True)
 
     def result(self) -> dict:
         return {"first_state_wall_s": self.state_wall_s[0] if self.state_wall_s else None,
                 "state_monotonic_s": self.state_monotonic_s, "statuses": self.statuses,
-                "finished": self.done.done()}
+                "bag_complete_wall_s": self.bag_complete_wall_s, "finished": self.done.done()}
 
 
 def main(argv: list[str] | None = None) -> None:

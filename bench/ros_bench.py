@@ -3,9 +3,12 @@
 Throughput (real_time_factor 0, states at 100 Hz and 1 kHz, the standard dig)
     The graph of excavator_ros.cli.graph (simulator, trajectory_generator, ik_solver, bag_recorder, each
     its own process on an isolated ROS domain) plus bench/probe.py. From the probe's wall-clock receipt
-    times: RTF = sim duration / (run_status complete - first joint_states), messages/s into the bag =
+    times: RTF = sim duration / (bag complete - first joint_states), where "bag complete" is the receipt
+    of the first recorder_status whose counts hold every message run_status says was published (the
+    recorder's status_period_s is set to RECORDER_STATUS_PERIOD_S for this), messages/s into the bag =
     messages of the simulator streams in the bag / the same wall time, first-state latency = first
     joint_states - launch of the graph. bag_messages_lost = published (run_status counts) - in the bag.
+    ``recorder_lag_s_*``: bag complete - run_status complete (how far the bag trails the simulator).
     Peer: bench/ros_peer.py, one publisher process and one raw EventsExecutor subscriber process, the same
     topics, types and number of messages, reliable keep_all, published as pre-serialized bytes as the
     simulator publishes them (the middleware ceiling, ``bare_rclpy_*``); and the same with message objects
@@ -51,7 +54,9 @@ from excavator_ros.model.config import load_config
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 #: Period of the simulator RSS samples of the memory figure (s).
-RSS_PERIOD_S = 0.05
+RSS_PERIOD_S = 0.01
+#: The recorder's status_period_s in bench runs: the resolution of "bag complete" (s).
+RECORDER_STATUS_PERIOD_S = 0.005
 
 
 @dataclass(frozen=True)
@@ -70,7 +75,7 @@ FULL = RosSettings(repeats=3, dig_duration_s=7.5, rates_hz=(100.0, 1000.0), memo
                    memory_rate_hz=100.0, deadline_s=1800.0)
 QUICK = RosSettings(repeats=1, dig_duration_s=1.0, rates_hz=(100.0, 1000.0), memory_sim_s=20.0,
                     memory_rate_hz=100.0, deadline_s=600.0)
-SMOKE = RosSettings(repeats=1, dig_duration_s=0.5, rates_hz=(100.0, 1000.0), memory_sim_s=5.0,
+SMOKE = RosSettings(repeats=1, dig_duration_s=0.5, rates_hz=(100.0, 1000.0), memory_sim_s=30.0,
                     memory_rate_hz=100.0, deadline_s=600.0)
 
 
@@ -135,7 +140,8 @@ class GraphRun:
     sim_s: float
     launched_wall_s: float
     first_state_wall_s: float
-    complete_wall_s: float
+    complete_wall_s: float                 # run_status complete received
+    bag_complete_wall_s: float             # the recorder_status showing every message in the bag
     state_monotonic_s: list[float]
     published: dict[str, int]
     in_bag: dict[str, int]
@@ -143,7 +149,11 @@ class GraphRun:
 
     @property
     def stream_wall_s(self) -> float:
-        return self.complete_wall_s - self.first_state_wall_s
+        return self.bag_complete_wall_s - self.first_state_wall_s
+
+    @property
+    def recorder_lag_s(self) -> float:
+        return self.bag_complete_wall_s - self.complete_wall_s
 
     @property
     def lost(self) -> int:
@@ -156,6 +166,12 @@ def _final_status(statuses: list[dict]) -> dict:
         if record["status"].get("state") in probe.FINAL_STATES:
             return record
     raise RuntimeError("the probe saw no run_status complete/error")
+
+
+def _bag_complete(seen: dict) -> float:
+    if seen.get("bag_complete_wall_s") is None:
+        raise RuntimeError("the probe saw no recorder_status holding every published message")
+    return seen["bag_complete_wall_s"]
 
 
 class RssSampler:
@@ -215,7 +231,8 @@ def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s
             run = graph.run_dig(bag, workdir / "logs", duration_s=duration_s, state_rate_hz=rate_hz,
                                 path_rate_hz=path_rate_hz, real_time_factor=real_time_factor, timeout_s=deadline_s,
                                 startup_timeout_s=deadline_s, graph=nodes, attach=observe,
-                                simulator_params=simulator_params)
+                                simulator_params=simulator_params,
+                                recorder_params={"status_period_s": RECORDER_STATUS_PERIOD_S})
         finally:
             if timing.poll() is None:
                 timing.terminate()
@@ -226,6 +243,7 @@ def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s
     return GraphRun(rate_hz=rate_hz, sim_s=(final["samples"] - 1) / rate_hz, launched_wall_s=launched,
                     first_state_wall_s=seen["first_state_wall_s"],
                     complete_wall_s=_final_status(seen["statuses"])["wall_s"],
+                    bag_complete_wall_s=_bag_complete(seen),
                     state_monotonic_s=seen["state_monotonic_s"], published=final["published"],
                     in_bag={t: counts.get(t, 0) for t in graph.stream_topics_resolved("/")}, rss=rss.samples)
 
@@ -269,6 +287,7 @@ def throughput(settings: RosSettings) -> dict[str, object]:
         figures[f"bare_rclpy_msgs_per_s_{tag}"] = median([peer["msgs_per_s"] for peer in peers])
         figures[f"bare_rclpy_objects_msgs_per_s_{tag}"] = median([peer["msgs_per_s"] for peer in object_peers])
         figures[f"bag_messages_lost_{tag}"] = sum(run.lost for run in runs)
+        figures[f"recorder_lag_s_{tag}"] = median([run.recorder_lag_s for run in runs])
     top_rate = max(settings.rates_hz)
     top = rate_tag(top_rate)
     # the same top-rate dig with /clock on every sample (clock_rate_hz 0): what the /clock rate costs

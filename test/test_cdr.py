@@ -57,12 +57,16 @@ def test_rows_equal_rosbags_serialization_of_each_message(case: str) -> None:
     layout = cdr.layout(msgtype, fixed, slots)
     rows = layout.rows(sec, nanosec, columns)
     assert rows.shape == (n, layout.size)
-    stream = cdr.SerializedStream(rows)
     for i in range(n):
         values = {path: (v[i].copy() if v.ndim == 2 else float(v[i])) for path, v in columns.items()}
         expected = bytes(TYPESTORE.serialize_cdr(_message(msgtype, sec[i], nanosec[i], fixed, values), msgtype))
-        assert stream.message(i) == expected, i
-        assert cdr_leading_time_ns(stream.message(i)) == sec[i] * 1_000_000_000 + nanosec[i]
+        assert rows[i].tobytes() == expected, i
+        assert cdr_leading_time_ns(rows[i].tobytes()) == sec[i] * 1_000_000_000 + nanosec[i]
+    # refilling a used buffer in place gives the same bytes as fresh rows
+    again = layout.blank(n + 3)
+    layout.fill(again, sec[::-1], nanosec[::-1], {path: v[::-1] for path, v in columns.items()})
+    assert layout.fill(again, sec, nanosec, columns) == n
+    np.testing.assert_array_equal(again[:n], rows)
 
 
 def test_rows_round_trip_through_the_deserializer() -> None:
@@ -86,6 +90,8 @@ def test_bad_layouts_and_columns_are_refused() -> None:
     joint = cdr.layout("sensor_msgs/msg/JointState", {"name": ["a", "b"]}, {"position": 2})
     with pytest.raises(cdr.CdrLayoutError, match="3 columns for 2 values"):
         joint.rows(np.zeros(4), np.zeros(4), {"position": np.zeros((4, 3))})
+    with pytest.raises(cdr.CdrLayoutError, match="cannot take 4 rows"):
+        joint.fill(joint.blank(3), np.zeros(4), np.zeros(4), {"position": np.zeros((4, 2))})
     data = bytes(TYPESTORE.serialize_cdr(cdr.default_message("geometry_msgs/msg/WrenchStamped"),
                                          "geometry_msgs/msg/WrenchStamped"))
     with pytest.raises(cdr.CdrLayoutError, match="found no time"):

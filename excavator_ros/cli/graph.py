@@ -186,7 +186,8 @@ class ProcessGraph:
             time.sleep(POLL_S)
 
     def stop(self, timeout_s: float = 15.0) -> dict[str, int]:
-        """SIGINT every running node, SIGKILL those still running after ``timeout_s``; exit codes by name."""
+        """SIGINT every running node, SIGKILL those still running after ``timeout_s`` (after SIGUSR1, which
+        makes a node write the stack of each of its threads to its log: where it hung); exit codes by name."""
         running = [n for n in self.nodes.values() if n.popen.poll() is None]
         for node in running:
             node.popen.send_signal(signal.SIGINT)
@@ -195,6 +196,8 @@ class ProcessGraph:
             try:
                 node.popen.wait(max(deadline - time.monotonic(), 0.0))
             except subprocess.TimeoutExpired:
+                node.popen.send_signal(signal.SIGUSR1)     # the node dumps every thread's stack to its log
+                time.sleep(STACK_DUMP_WAIT_S)
                 node.popen.kill()
                 node.popen.wait()
         for node in self.nodes.values():
@@ -298,6 +301,10 @@ class DigRun:
     domain_id: int
 
 
+#: How long a node that did not stop gets to write its stacks (SIGUSR1) before SIGKILL (s).
+STACK_DUMP_WAIT_S = 0.5
+
+
 def stream_topics_resolved(namespace: str) -> list[str]:
     """The simulator's stream topics as the recorder names them (resolved in ``namespace``)."""
     from excavator_ros.io.topics import SIMULATOR_STREAMS
@@ -310,13 +317,15 @@ def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", p
             state_rate_hz: float | None = None, path_rate_hz: float | None = None, real_time_factor: float = 0.0,
             force_command=None, metadata: Mapping[str, Any] | None = None, namespace: str = "",
             timeout_s: float = 120.0, startup_timeout_s: float = 120.0,
-            simulator_params: Mapping[str, Any] | None = None, graph: ProcessGraph | None = None,
+            simulator_params: Mapping[str, Any] | None = None, recorder_params: Mapping[str, Any] | None = None,
+            graph: ProcessGraph | None = None,
             attach: Callable[[ProcessGraph, Probe], contextlib.AbstractContextManager] | None = None) -> DigRun:
     """One dig through the node graph into the new bag folder ``bag`` (see module doc).
 
     ``force_command``: for ``condition="force"``, the trajectory_msgs/JointTrajectory to publish (e.g.
     :func:`excavator_ros.nodes.common.force_command_message`). ``path_rate_hz``: samples per second of the
-    commanded path (None: the config's). ``metadata`` goes to the bag's custom_data. ``graph``: an open
+    commanded path (None: the config's). ``metadata`` goes to the bag's custom_data.
+    ``simulator_params`` / ``recorder_params``: extra parameters of those nodes. ``graph``: an open
     ProcessGraph to start the nodes in (its namespace is used; its owner closes it; default: a new one on
     ``log_dir`` and ``namespace``).
     ``attach(graph, probe)``: a context manager (e.g. the bench's observers), entered once the recorder
@@ -343,7 +352,7 @@ def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", p
         probe.subscribe("run_status")
         probe.subscribe("recorder_status")
         nodes.start("bag_recorder", {"bag_path": str(bag.absolute()), "use_sim_time": True,
-                                     "metadata_json": json.dumps(dict(metadata or {}))})
+                                     "metadata_json": json.dumps(dict(metadata or {})), **(recorder_params or {})})
         nodes.start("simulator", sim)
         if condition == "mixed":
             nodes.start("ik_solver", config)          # stamps its output with the path's: no clock needed

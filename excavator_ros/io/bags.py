@@ -17,6 +17,13 @@ condition) is written at open time into the bag itself -- an MCAP metadata recor
 
 The flush relies on two internals of rosbags 0.11's ``McapWriter`` (``chunk``, ``close_chunk()``,
 ``bio``); a test kills a recorder and reads the repaired bag, so a change there is caught.
+
+Hot path: for MCAP, :meth:`BagWriter.write` appends the message record to rosbags' pending chunk itself
+(one ``struct.pack`` of the record header, the same bookkeeping as ``McapWriter.write`` and
+``Writer.write``: chunk message index, time ranges, channel statistics, counts, a new chunk past 1 MiB) instead of calling
+``Writer.write``, which scans its connection list and builds each record from a dozen small writes: about
+a third of the cost, which is most of what a recorder does per message besides rclpy's callback. The bag
+is byte for byte the one ``Writer.write`` makes (test/test_bag_writer.py compares the files).
 """
 from __future__ import annotations
 
@@ -57,6 +64,11 @@ _MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
 _OP_CHUNK, _OP_MESSAGE_INDEX, _OP_CHUNK_INDEX, _OP_STATISTICS = 0x06, 0x07, 0x08, 0x0B
 _OP_METADATA, _OP_DATA_END = 0x0C, 0x0F
+#: opcode, record length, channel id, sequence, log time, publish time (rosbags writes sequence 0)
+_MESSAGE_HEADER = struct.Struct("<BQHIQQ")
+_MESSAGE_FIELDS_SIZE = 2 + 4 + 8 + 8
+#: rosbags' McapWriter closes a chunk once it holds more than this (storage_mcap.McapWriter.write)
+_CHUNK_SIZE = 2**20
 
 
 class BagError(ValueError):
@@ -139,7 +151,31 @@ class BagWriter:
 
     def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
         """Append one raw CDR message of a registered ``topic`` at ``timestamp_ns``."""
-        self._writer.write(self._connections[topic], timestamp_ns, data)
+        connection = self._connections[topic]
+        storage = self._writer.storage
+        if self.storage != "mcap" or storage is None:
+            self._writer.write(connection, timestamp_ns, data)
+        else:                                  # McapWriter.write, in one pack (module docstring)
+            cid = connection.id
+            chunk = storage.chunk
+            bio = chunk.bio
+            chunk.msgs[cid].append((timestamp_ns, bio.tell()))
+            bio.write(_MESSAGE_HEADER.pack(_OP_MESSAGE, _MESSAGE_FIELDS_SIZE + len(data), cid, 0,
+                                           timestamp_ns, timestamp_ns))
+            bio.write(data)
+            writer = self._writer
+            if timestamp_ns < chunk.message_start_time:          # a bag's minimum is some chunk's minimum
+                chunk.message_start_time = timestamp_ns
+                if timestamp_ns < storage.message_start_time:
+                    storage.message_start_time = writer.min_timestamp = timestamp_ns
+            if timestamp_ns > chunk.message_end_time:
+                chunk.message_end_time = timestamp_ns
+                if timestamp_ns > storage.message_end_time:
+                    storage.message_end_time = writer.max_timestamp = timestamp_ns
+            storage.channel_stats[cid] += 1
+            writer.counts[cid] += 1
+            if bio.tell() > _CHUNK_SIZE:
+                storage.close_chunk()
         self.counts[topic] += 1
 
     def flush(self) -> None:

@@ -128,43 +128,38 @@ class RowLayout:
             slots[name] = tuple(offsets)
         return cls(bytes(data), stamped, slots)
 
+    def blank(self, count: int) -> np.ndarray:
+        """(count, size) uint8 rows holding the template: a buffer for :meth:`fill` (the fixed bytes of
+        the template are never written again, so the buffer is reused chunk after chunk)."""
+        return np.tile(np.frombuffer(self.template, dtype=np.uint8), (count, 1))
+
     def rows(self, sec: np.ndarray | None, nanosec: np.ndarray | None,
              columns: dict[str, np.ndarray]) -> np.ndarray:
         """(N, size) uint8: the template with row ``i`` stamped ``(sec[i], nanosec[i])`` and slot ``name``
         filled from ``columns[name]`` ((N,) or (N, k) float64, k = the slot's number of values)."""
+        n = len(next(iter(columns.values()))) if columns else len(sec)
+        out = self.blank(n)
+        self.fill(out, sec, nanosec, columns)
+        return out
+
+    def fill(self, out: np.ndarray, sec: np.ndarray | None, nanosec: np.ndarray | None,
+             columns: dict[str, np.ndarray]) -> int:
+        """Write stamps and slots of N samples into the first N rows of ``out`` (from :meth:`blank`), in
+        place; returns N. See :meth:`rows`."""
         missing = set(self.slots) ^ set(columns)
         if missing:
             raise CdrLayoutError(f"columns {sorted(missing)} do not match the slots {sorted(self.slots)}")
         n = len(next(iter(columns.values()))) if columns else len(sec)
-        out = np.tile(np.frombuffer(self.template, dtype=np.uint8), (n, 1))
+        if out.shape[0] < n or out.shape[1] != self.size:
+            raise CdrLayoutError(f"buffer of shape {out.shape} cannot take {n} rows of {self.size} bytes")
         if self.stamped:
-            stamp = np.empty((n, 2), dtype="<u4")
+            stamp = out[:n, STAMP_OFFSET:STAMP_OFFSET + 8].view("<u4")          # (n, 2): sec, nanosec
             stamp[:, 0] = np.asarray(sec, dtype=np.int64).astype("<i4").view("<u4")
             stamp[:, 1] = nanosec
-            out[:, STAMP_OFFSET:STAMP_OFFSET + 8] = stamp.view(np.uint8).reshape(n, 8)
         for name, offsets in self.slots.items():
             values = np.asarray(columns[name], dtype="<f8").reshape(n, -1)
             if values.shape[1] != len(offsets):
                 raise CdrLayoutError(f"slot {name}: {values.shape[1]} columns for {len(offsets)} values")
-            as_bytes = np.ascontiguousarray(values).view(np.uint8).reshape(n, len(offsets), 8)
             for j, at in enumerate(offsets):
-                out[:, at:at + 8] = as_bytes[:, j]
-        return out
-
-
-class SerializedStream:
-    """The CDR bytes of one topic for a whole run: ``message(i)`` is sample ``i``'s serialized message."""
-
-    __slots__ = ("_data", "_size", "count")
-
-    def __init__(self, rows: np.ndarray) -> None:
-        self.count, self._size = rows.shape
-        self._data = rows.tobytes()
-
-    def message(self, i: int) -> bytes:
-        size = self._size
-        return self._data[size * i:size * (i + 1)]
-
-    @property
-    def nbytes(self) -> int:
-        return len(self._data)
+                out[:n, at:at + 8].view("<f8")[:, 0] = values[:, j]
+        return n

@@ -115,12 +115,9 @@ class ForceResult(JointMotion):
 
 def _motion(t: np.ndarray, cylinder_map: cylinders.CylinderMap) -> dict[str, np.ndarray]:
     """JointMotion fields from the CylinderMap at q whose chain carries qd, qdd (eqs. 13-15, 20-22)."""
-    chain = cylinder_map.chain
-    shape = chain.shape
-    q, qd, qdd = chain.motion_arrays()
-    return dict(t=t, q=q, qd=qd, qdd=qdd, c=cylinder_map.length_array(),
-                cd=kinematics.stack_columns(cylinder_map.rates(), shape),
-                cdd=kinematics.stack_columns(cylinder_map.accelerations(), shape))
+    q, qd, qdd = cylinder_map.chain.motion_arrays()
+    c, cd, cdd = cylinder_map.motion_arrays()
+    return dict(t=t, q=q, qd=qd, qdd=qdd, c=c, cd=cd, cdd=cdd)
 
 
 def _motion_of(arm, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> dict[str, np.ndarray]:
@@ -201,7 +198,36 @@ def mixed(arm, t, c, cd, cdd, load: Load | None = None, backend: str = "vectoriz
     once) or "pinocchio" (RNEA per sample, the reference). ReachError for a sample outside a stroke.
 
     ``cylinder_map``: the CylinderMap of the joint motion of these extensions when the caller already has it
-    (``displacement_map``, ``cylinders.solve_lengths``), so the inverse map is not solved again."""
+    (``displacement_map``, ``cylinders.solve_lengths``), so the inverse map is not solved again.
+
+    The two steps, :func:`mixed_dynamics` then :func:`mixed_outputs`."""
+    return mixed_outputs(arm, mixed_dynamics(arm, t, c, cd, cdd, load, backend, cylinder_map))
+
+
+@dataclass(frozen=True)
+class MixedDynamics:
+    """The mixed condition up to its dynamics (:func:`mixed_dynamics`): the motion, the loads, the tip (N, 2)
+    and the inverse dynamics (torques, cylinder forces, pins)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    c: np.ndarray
+    cd: np.ndarray
+    cdd: np.ndarray
+    tip_force: np.ndarray
+    payload_mass: np.ndarray
+    tip_xz: np.ndarray
+    ne: dynamics.NEResult
+
+
+def mixed_dynamics(arm, t, c, cd, cdd, load: Load | None = None, backend: str = "vectorized",
+                   cylinder_map: cylinders.CylinderMap | None = None) -> MixedDynamics:
+    """The step of :func:`mixed` that needs the joint motion (its Chain and CylinderMap): joints from the
+    lengths (unless ``cylinder_map`` is given), inverse dynamics, cylinder and pin forces, the tip by forward
+    kinematics (eq. 12). A caller that holds no other reference to the map frees its columns before
+    :func:`mixed_outputs` allocates the rest (``pipeline.run_dig``: fewer fresh pages)."""
     t = _times(t)
     c = np.asarray(c, dtype=float)
     if cylinder_map is None:
@@ -213,12 +239,20 @@ def mixed(arm, t, c, cd, cdd, load: Load | None = None, backend: str = "vectoriz
         q, qd, qdd = _given_map(cylinder_map, c)
     tip_force, payload_mass = _load_arrays(load, t.size)
     ne = dynamics.inverse_dynamics_on(arm, cylinder_map, tip_force, payload_mass, backend=backend)
-    cd = np.asarray(cd, dtype=float)
-    cylinder_power = dynamics.power(ne.cylinder_force, cd)
-    cylinder_energy = dynamics.energy(t, cylinder_power)
-    tip_xz = kinematics.stack_columns(cylinder_map.chain.point(3, kinematics.tip_local(arm)), q.shape[:-1])
-    return MixedResult(t=t, q=q, qd=qd, qdd=qdd, c=c, cd=cd, cdd=np.asarray(cdd, dtype=float),
-                       tip_force=tip_force, payload_mass=payload_mass, tip_xz=tip_xz,
+    tip_xz = kinematics.point_array(cylinder_map.chain, 3, kinematics.tip_local(arm))
+    return MixedDynamics(t=t, q=q, qd=qd, qdd=qdd, c=c, cd=np.asarray(cd, dtype=float),
+                         cdd=np.asarray(cdd, dtype=float), tip_force=tip_force, payload_mass=payload_mass,
+                         tip_xz=tip_xz, ne=ne)
+
+
+def mixed_outputs(arm, step: MixedDynamics) -> MixedResult:
+    """The step of :func:`mixed` after the dynamics: chamber pressures, power per cylinder (eq. 5) and in
+    total (eq. 6), energy per cylinder and in total since t[0]."""
+    ne = step.ne
+    cylinder_power = dynamics.power(ne.cylinder_force, step.cd)
+    cylinder_energy = dynamics.energy(step.t, cylinder_power)
+    return MixedResult(t=step.t, q=step.q, qd=step.qd, qdd=step.qdd, c=step.c, cd=step.cd, cdd=step.cdd,
+                       tip_force=step.tip_force, payload_mass=step.payload_mass, tip_xz=step.tip_xz,
                        tau=ne.tau, cylinder_force=ne.cylinder_force,
                        chamber_pressure=dynamics.chamber_pressures(arm, ne.cylinder_force), pin_force=ne.pin_force,
                        power=cylinder_power, total_power=dynamics.total_power(cylinder_power),

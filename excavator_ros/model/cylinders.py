@@ -13,14 +13,27 @@ boom -> bucket, eq. 15). With d = P_to - P_from (both in base_link, from kinemat
 
 where dd = d(d)/dt and dd_velocity_product is the part of d2(d)/dt2 that does not depend on qdd.
 
+The length is the same seen from the body of either end. Seen from the earlier body ``lo`` (base or boom),
+that end is fixed and the other end P (on body ``hi``, the link the cylinder drives) moves with the links
+lo+1..hi alone: P = O_lo+1 + sum_k g_k with the segments g_k = s_k (pin to pin) and, last, the lever R p of
+the mount, turning at the relative link rates W_k = phid_k - phid_lo. With D = P - (the fixed end) (= +-d),
+
+    dc/dq_j = (P - O_j) x D / c                  for the joints j = lo..hi-1 between the two bodies
+    beta    = (|sum_k W_k g_k|^2 - sum_k W_k^2 D . g_k - cd^2) / c
+            = (sum_k W_k^2 h_k + sum_{j<k} 2 W_j W_k g_j . g_k - cd^2) / c,     h_k = |g_k|^2 - D . g_k
+
+(x the planar cross product; |g_k| is a link length or |p|). The rates are cd = J_c qd and the
+accelerations cdd = J_c qdd + beta: the geometry (J_c, h_k, g_j . g_k) is computed once per configuration,
+no point velocities or accelerations are needed.
+
 Cylinder i drives joint i: one end is on link i, the other on a body before it, so c_i depends on
 theta_i given the earlier angles. The inverse map is therefore closed form and sequential (boom, stick,
 bucket): in the triangle pivot O_i - other mount - mount on link i, the law of cosines gives the angle at
 the pivot, and the branch is the one on which dc_i/dtheta_i has the sign it has in the middle of the
 joint ranges (no dead centre is crossed inside the workspace, checked in the tests).
 
-Every formula works on a :class:`CylinderMap` over a ``kinematics.Chain``: mount points, d, c and the
-Jacobian rows are computed once per configuration and shared (the pipeline reuses one map for the
+Every formula works on a :class:`CylinderMap` over a ``kinematics.Chain``: d, c, the Jacobian rows and the
+geometry of beta are computed once per configuration and shared (the pipeline reuses one map for the
 lengths, rates, accelerations, the cylinder forces and the pin forces).
 
 Single samples (q.shape == (3,)) or batches (..., 3); no Python loops over samples.
@@ -36,20 +49,36 @@ import numpy as np
 
 from .arm import Arm
 from .config import BODY_NAMES
-from .kinematics import (Chain, Column, Pair, ReachError, Solver3, check_finite, check_joint_limits, column_math,
-                         stack_columns, stack_matrix, wrap_joint, ZERO)
+from .kinematics import (Chain, Column, Pair, ReachError, check_finite, check_joint_limits, column_math,
+                         matrix_vector, solve_lower_triangular, stack_columns, stack_matrix, wrap_joint, ZERO)
 
 #: A cylinder end: (body index 0 base .. 3 bucket, (x, z) in that body's frame).
 Mount = Tuple[int, Tuple[float, float]]
 
 
 @dataclass(frozen=True)
+class _Moving:
+    """A cylinder seen from the body of its earlier end (module docstring): bodies ``lo`` < ``hi``, whether
+    the moving end (on ``hi``) is the ``to`` end, the mounts (x, z) of the fixed and the moving end in their
+    bodies' frames, |p|^2 of the moving one and the bodies between (whose segments lead to it)."""
+
+    lo: int
+    hi: int
+    is_to: bool
+    fixed_local: Tuple[float, float]
+    moving_local: Tuple[float, float]
+    radius_squared: float
+    between: Tuple[int, ...]
+
+
+@dataclass(frozen=True)
 class _ArmCylinders:
-    """What the cylinder maps need of an arm, read once per arm: mounts (from, to) and inverse branches."""
+    """What the cylinder maps need of an arm, read once per arm: mounts (from, to), inverse branches and each
+    cylinder seen from its earlier body."""
 
     mounts: Tuple[Tuple[Mount, Mount], ...]
     senses: Tuple[float, float, float]
-    turning: Tuple[Tuple[Tuple[int, bool], ...], ...]      # per cylinder: (joint, turns the ``to`` end?)
+    moving: Tuple[_Moving, ...]
 
 
 _PER_ARM: "weakref.WeakKeyDictionary[Arm, _ArmCylinders]" = weakref.WeakKeyDictionary()
@@ -63,96 +92,171 @@ def _per_arm(arm: Arm) -> _ArmCylinders:
     cached = _PER_ARM.get(arm)
     if cached is None:
         mounts = tuple((_mount(s.from_.body, s.from_.xz_m), _mount(s.to.body, s.to.xz_m)) for s in arm.cylinder_specs)
-        # joint j turns body j+1 and the bodies after it: it changes c only if it turns exactly one end
-        turning = tuple(tuple((j, body_to > j) for j in range(3) if (body_from > j) != (body_to > j))
-                        for (body_from, _), (body_to, _) in mounts)
+        moving = []
+        for (body_from, local_from), (body_to, local_to) in mounts:
+            (lo, fixed), (hi, moving_local) = sorted(((body_from, local_from), (body_to, local_to)))
+            moving.append(_Moving(lo, hi, body_to > body_from, fixed, moving_local,
+                                  moving_local[0] ** 2 + moving_local[1] ** 2, tuple(range(lo + 1, hi))))
+        moving = tuple(moving)
         mid = 0.5 * (arm.joint_lower + arm.joint_upper)
-        rows = CylinderMap(arm, Chain(arm, mid.tolist()), _ArmCylinders(mounts, (1.0, 1.0, 1.0), turning)
+        rows = CylinderMap(arm, Chain(arm, mid.tolist()), _ArmCylinders(mounts, (1.0, 1.0, 1.0), moving)
                            ).jacobian_rows()
-        cached = _PER_ARM[arm] = _ArmCylinders(mounts, tuple(float(np.sign(rows[i][i])) for i in range(3)), turning)
+        cached = _PER_ARM[arm] = _ArmCylinders(mounts, tuple(float(np.sign(rows[i][i])) for i in range(3)), moving)
     return cached
 
 
 class CylinderMap:
-    """The three cylinders on a :class:`kinematics.Chain`, each quantity computed once: the mount points,
-    d = P_to - P_from, the lengths c = |d| (eqs. 13-15), the rows of dc/dq (eqs. 20-22) and, from the
-    chain's motion (``Chain.set_motion``), the rates and accelerations. Columns as in ``kinematics``."""
+    """The three cylinders on a :class:`kinematics.Chain`, each quantity computed once per configuration:
+    d = P_to - P_from, the lengths c = |d| (eqs. 13-15), the rows of dc/dq (eqs. 20-22), the geometry of
+    beta (module docstring) and, from the chain's motion (``Chain.set_motion``), the rates and
+    accelerations. Columns as in ``kinematics``. The mounts' levers are not kept (``points`` computes the
+    mount points again when asked)."""
 
     def __init__(self, arm: Arm, chain: Chain, per_arm: Optional[_ArmCylinders] = None):
         self.chain = chain
         per_arm = _per_arm(arm) if per_arm is None else per_arm
-        self.mounts, self._turning = per_arm.mounts, per_arm.turning
-        self.levers: List[Tuple[Pair, Pair]] = []
-        self.points: List[Tuple[Pair, Pair]] = []
+        self.mounts, self._moving = per_arm.mounts, per_arm.moving
         self.vector: List[Pair] = []
+        self.moving_vector: List[Pair] = []          # D = P - (fixed end): d, or -d for a moving ``from`` end
         self.length: List[Column] = []
         self.inverse_length: List[Column] = []
-        self._jacobian: Optional[List[List[Column]]] = None
-        self._velocities: Optional[Tuple[List[Column], List[Pair]]] = None
+        self._jacobian: List[List[Column]] = []
+        self._segments: Optional[List[List[Pair]]] = []   # per cylinder: g_k (module docstring), until _geometry
+        self._beta_geometry: Optional[List[Tuple[List[Column], List[Column]]]] = None
+        self._points: Optional[List[Tuple[Pair, Pair]]] = None
+        self._rates: Optional[Tuple[List[Column], List[Column]]] = None
+        self._arrays: Optional[Tuple[List[Column], List[Column], np.ndarray, np.ndarray]] = None
         self._length_array: Optional[np.ndarray] = None
-        for (body_from, local_from), (body_to, local_to) in self.mounts:
-            levers = chain.lever(body_from, local_from) if body_from else None, chain.lever(body_to, local_to)
-            p_from, p_to = chain.point(body_from, local_from, levers[0]), chain.point(body_to, local_to, levers[1])
-            dx, dz = p_to[0] - p_from[0], p_to[1] - p_from[1]
+        for moving in self._moving:
+            (dx, dz), lever = self._moving_vector(moving)
             length = chain.math.sqrt(dx * dx + dz * dz)
-            self.levers.append(levers)
-            self.points.append((p_from, p_to))
-            self.vector.append((dx, dz))
+            inverse = 1.0 / length
+            self.moving_vector.append((dx, dz))
+            self.vector.append((dx, dz) if moving.is_to else (ZERO - dx, ZERO - dz))
             self.length.append(length)
-            self.inverse_length.append(1.0 / length)
+            self.inverse_length.append(inverse)
+            segments = [chain.segment[k] for k in moving.between]
+            segments.append(lever)
+            self._segments.append(segments)
+            self._jacobian.append(self._jacobian_row(moving, dx, dz, inverse, segments))
+
+    def _moving_vector(self, moving: _Moving) -> Tuple[Pair, Pair]:
+        """D = P - (fixed end) = (O_hi - O_lo) - R p_fixed + R p_moving, and the moving mount's lever R p_moving.
+        On the base (lo = 0) the origin is base_link's and the mount a constant: O_hi - p_fixed first."""
+        chain, lo, hi = self.chain, moving.lo, moving.hi
+        if lo == 0:
+            (ox, oz), (fx, fz) = chain.origin[hi], moving.fixed_local
+        else:
+            if hi == lo + 1:
+                ox, oz = chain.segment[lo]
+            else:
+                (hx, hz), (lx, lz) = chain.origin[hi], chain.origin[lo]
+                ox, oz = hx - lx, hz - lz
+            fx, fz = chain.lever(lo, moving.fixed_local, cache=False)
+        rx, rz = chain.lever(hi, moving.moving_local, cache=False)
+        return ((ox - fx) + rx, (oz - fz) + rz), (rx, rz)
+
+    @staticmethod
+    def _jacobian_row(moving: _Moving, dx: Column, dz: Column, inverse: Column, segments: List[Pair]) -> List[Column]:
+        """dc/dq_j = (P - O_j) x D / c for j = lo..hi-1 (module docstring), ZERO for the other joints; P - O_j
+        is the lever for the last joint and grows by one segment per joint before it."""
+        row: List[Column] = [ZERO, ZERO, ZERO]
+        ax, az = segments[-1]
+        row[moving.hi - 1] = (ax * dz - az * dx) * inverse
+        for j in range(moving.hi - 2, moving.lo - 1, -1):   # P - O_j+1 = (P - O_j+2) + s_j+1
+            sx, sz = segments[j - moving.lo]
+            ax, az = ax + sx, az + sz
+            row[j] = (ax * dz - az * dx) * inverse
+        return row
+
+    def _geometry(self) -> List[Tuple[List[Column], List[Column]]]:
+        """Per cylinder, h_k = |g_k|^2 - D . g_k per segment and 2 g_j . g_k per pair j < k (module docstring),
+        computed on first use; the segments' levers are not kept beyond it."""
+        if self._beta_geometry is None:
+            self._beta_geometry = []
+            for moving, (dx, dz), segments in zip(self._moving, self.moving_vector, self._segments):
+                squares = [self.chain.lengths[k - 1] ** 2 for k in moving.between]
+                h = [square - (dx * gx + dz * gz) for square, (gx, gz) in
+                     zip(squares + [moving.radius_squared], segments)]
+                pairs = [2.0 * (segments[j][0] * segments[k][0] + segments[j][1] * segments[k][1])
+                         for k in range(len(segments)) for j in range(k)]
+                self._beta_geometry.append((h, pairs))
+            self._segments = None
+        return self._beta_geometry
+
+    @property
+    def levers(self) -> List[Tuple[Optional[Pair], Optional[Pair]]]:
+        """(R p_from, R p_to) per cylinder (None for a base mount), computed again on each call."""
+        chain = self.chain
+        return [tuple(chain.lever(body, local, cache=False) if body else None for body, local in ends)
+                for ends in self.mounts]
+
+    @property
+    def points(self) -> List[Tuple[Pair, Pair]]:
+        """(P_from, P_to) per cylinder in base_link (eq. 12), computed on first use."""
+        if self._points is None:
+            chain = self.chain
+            self._points = [(chain.point(body_from, local_from, lever_from), chain.point(body_to, local_to, lever_to))
+                            for ((body_from, local_from), (body_to, local_to)), (lever_from, lever_to)
+                            in zip(self.mounts, self.levers)]
+        return self._points
 
     def length_array(self) -> np.ndarray:
-        """The lengths c as one array ``chain.shape + (3,)``, stacked once and shared by every caller."""
+        """The lengths c as one array ``chain.shape + (3,)``, stacked once and shared by every caller (the
+        length columns become views of it)."""
         if self._length_array is None:
             self._length_array = stack_columns(self.length, self.chain.shape)
+            self.length = [self._length_array[..., k] for k in range(3)]
         return self._length_array
 
+    def motion_arrays(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """c, cd, cdd as arrays ``shape + (3,)`` of a batch map whose chain carries its motion, stacked once
+        per motion and shared (the rate columns become views of cd)."""
+        chain = self.chain
+        arrays = self._arrays
+        if arrays is None or arrays[0] is not chain.joint_rates or arrays[1] is not chain.joint_accels:
+            cd = stack_columns(self.rates(), chain.shape)
+            self._rates = (chain.joint_rates, [cd[..., k] for k in range(3)])
+            cdd = stack_columns(self.accelerations(), chain.shape)
+            self._arrays = (chain.joint_rates, chain.joint_accels, cd, cdd)
+        return self.length_array(), self._arrays[2], self._arrays[3]
+
+    def moving_end(self, i: int) -> Tuple[_Moving, Pair]:
+        """Cylinder i seen from the body of its earlier end (module docstring): that description and D."""
+        return self._moving[i], self.moving_vector[i]
+
     def jacobian_rows(self) -> List[List[Column]]:
-        """dc_i/dq_j = d . (dP_to/dq_j - dP_from/dq_j) / c. A joint that turns both ends (or neither) leaves
-        c unchanged: ZERO; one that turns one end P about its pin O gives +-(P - O) x d / c (eqs. 20-22;
-        x the planar cross product), + for the ``to`` end."""
-        if self._jacobian is None:
-            rows = []
-            origin = self.chain.origin
-            for turning, (p_from, p_to), (dx, dz), inv in zip(self._turning, self.points, self.vector,
-                                                              self.inverse_length):
-                row: List[Column] = [ZERO, ZERO, ZERO]
-                for j, turns_to in turning:
-                    (px, pz), (ox, oz) = (p_to if turns_to else p_from), origin[j + 1]
-                    moment = ((px - ox) * dz - (pz - oz) * dx) * inv
-                    row[j] = moment if turns_to else -moment
-                rows.append(row)
-            self._jacobian = rows
+        """dc_i/dq_j = (P - O_j) x D / c for the joints between the bodies of the two ends (module docstring;
+        eqs. 20-22), ZERO for the others: a joint that turns both ends, or neither, leaves c unchanged."""
         return self._jacobian
 
-    def _relative(self, of: Callable[..., Pair]) -> List[Pair]:
-        """of(P_to) - of(P_from) per cylinder (velocities or accelerations of the ends, Chain methods)."""
-        out = []
-        for ((body_from, local_from), (body_to, local_to)), (lever_from, lever_to) in zip(self.mounts, self.levers):
-            (fx, fz), (tx, tz) = of(body_from, local_from, lever_from), of(body_to, local_to, lever_to)
-            out.append((tx - fx, tz - fz))
-        return out
-
-    def _end_velocities(self) -> List[Pair]:
-        """d(d)/dt per cylinder, computed once per motion of the chain."""
-        rates = self.chain.joint_rates              # set_motion replaces this list: the cache follows it
-        if self._velocities is None or self._velocities[0] is not rates:
-            self._velocities = (rates, self._relative(self.chain.point_velocity))
-        return self._velocities[1]
-
     def rates(self) -> List[Column]:
-        """cd = d . dd / c with dd = d(d)/dt (= J_c qd)."""
-        return [(dx * vx + dz * vz) * inv
-                for (dx, dz), (vx, vz), inv in zip(self.vector, self._end_velocities(), self.inverse_length)]
+        """cd = J_c qd (eqs. 20-22), computed once per motion of the chain."""
+        rates = self.chain.joint_rates              # set_motion replaces this list: the cache follows it
+        if self._rates is None or self._rates[0] is not rates:
+            self._rates = (rates, matrix_vector(self.jacobian_rows(), rates))
+        return self._rates[1]
 
     def accelerations(self) -> List[Column]:
-        """cdd = (|dd|^2 + d . ddd) / c - (d . dd)^2 / c^3 (= J_c qdd + beta(q, qd))."""
+        """cdd = J_c qdd + beta(q, qd), beta of the relative motion of the moving end (module docstring)."""
+        chain = self.chain
+        joint_rates, joint_accels = chain.joint_rates, chain.joint_accels
         out = []
-        for (dx, dz), (vx, vz), (ax, az), inv in zip(self.vector, self._end_velocities(),
-                                                     self._relative(self.chain.point_acceleration),
-                                                     self.inverse_length):
-            along = (dx * vx + dz * vz) * inv                                 # d . dd / c
-            out.append((vx * vx + vz * vz + dx * ax + dz * az - along * along) * inv)
+        for moving, row, cd, inv, (h, pairs) in zip(self._moving, self._jacobian, self.rates(), self.inverse_length,
+                                                    self._geometry()):
+            relative = [joint_rates[moving.lo]]      # W_k = phid_k - phid_lo: sums of the joint rates between
+            for k in moving.between:
+                relative.append(relative[-1] + joint_rates[k])
+            product = ZERO
+            for k, (w, h_k) in enumerate(zip(relative, h)):
+                square = chain.rate_squared[moving.lo + k + 1] if moving.lo == 0 else w * w
+                product = product + square * h_k
+            pair = iter(pairs)
+            for k in range(len(relative)):
+                for j in range(k):
+                    product = product + relative[j] * relative[k] * next(pair)
+            out.append(row[0] * joint_accels[0] + row[1] * joint_accels[1] + row[2] * joint_accels[2]
+                       + (product - cd * cd) * inv)
         return out
 
 
@@ -286,16 +390,16 @@ def solve_lengths(arm: Arm, c: np.ndarray, cd: Optional[np.ndarray] = None, cdd:
     q = stack_columns(chain.theta, c.shape[:-1])
     check_joint_limits(arm, q, describe)
     cylinders = CylinderMap(arm, chain)
-    if cd is not None:
-        jacobian = Solver3(cylinders.jacobian_rows())
+    if cd is not None:                               # J_c is lower triangular: forward substitution
+        rows = cylinders.jacobian_rows()
         cd = np.broadcast_to(np.asarray(cd, dtype=np.float64), q.shape)
-        qd = jacobian.solve([cd[..., k] for k in range(3)])
+        qd = solve_lower_triangular(rows, [cd[..., k] for k in range(3)])
         qdd = None
         if cdd is not None:
             chain.set_motion(qd)
             beta = cylinders.accelerations()
             cdd = np.broadcast_to(np.asarray(cdd, dtype=np.float64), q.shape)
-            qdd = jacobian.solve([cdd[..., k] - beta[k] for k in range(3)])
+            qdd = solve_lower_triangular(rows, [cdd[..., k] - beta[k] for k in range(3)])
         chain.set_motion(qd, qdd)
     return q, cylinders
 

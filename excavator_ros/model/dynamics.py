@@ -26,7 +26,11 @@ at joint ``i`` (one end in the child subtree, the other not), taken on its subtr
 - boom cylinder on the boom; pin B = f(stick_joint) - stick cylinder on the stick - bucket cylinder on the
 bucket (it runs boom -> bucket, so it crosses cut B); pin C = f(bucket_joint) - bucket cylinder on the
 bucket. Pin wrenches are reported on the child body at its pin, in base_link axes
-``[fx, fy, fz, mx, my, mz]`` (moment about the pin); a pin carries no moment about its axis.
+``[fx, fy, fz, mx, my, mz]`` (moment about the pin); a pin carries no moment about its axis. Seen from its
+earlier body, a cylinder's force ``F_i`` acts on its moving end at ``P - O_j`` from pin j, and its moment
+about that pin is ``-F_i dc_i/dq_j`` (virtual work); the crossing cylinders' moments thus sum to
+``-(J_c^T F)_j = -tau_j``, which cancels the transmitted moment exactly: the vectorised backend reports the
+hinge's ``my = 0`` rather than the round-off of that difference.
 
 External loads: a tip force ``(..., 2)`` [Fx, Fz] on the bucket at ``bucket_tip`` and the material weight
 ``payload_mass * g`` at config ``bucket.payload_centroid_xz_m`` (bucket frame; its inertia is neglected).
@@ -95,9 +99,11 @@ def _columns(a) -> list:
     return [a[..., k] for k in range(a.shape[-1])]
 
 
-def cylinder_forces_on(cylinder_map: cylinders.CylinderMap, tau) -> list:
-    """Cylinder force columns ``F`` with ``J_c^T F = tau`` (3 columns ``tau``) on a CylinderMap."""
-    return kinematics.Solver3(kinematics.transpose(cylinder_map.jacobian_rows())).solve(tau)
+def cylinder_forces_on(cylinder_map: cylinders.CylinderMap, tau, out: np.ndarray | None = None) -> list:
+    """Cylinder force columns ``F`` with ``J_c^T F = tau`` (3 columns ``tau``) on a CylinderMap (J_c is lower
+    triangular: cylinder i drives joint i and none after it, so ``F`` follows by back substitution);
+    ``out``: an array ``shape + (3,)`` to write them into."""
+    return kinematics.solve_lower_triangular(cylinder_map.jacobian_rows(), tau, transposed=True, out=out)
 
 
 def cylinder_forces(arm, q, tau) -> np.ndarray:
@@ -119,25 +125,52 @@ def joint_torques(arm, q, cylinder_force) -> np.ndarray:
 
 def _crossing_columns(arm, cylinder_map: cylinders.CylinderMap, force) -> list:
     """Per joint, [fx, fz, my] columns of the wrench on the joint's child subtree from the cylinders crossing
-    its cut (base_link axes, moment about the joint's pin); ``force``: 3 cylinder force columns."""
-    chain = cylinder_map.chain
+    its cut (base_link axes, moment about the joint's pin); ``force``: 3 cylinder force columns.
+
+    The cylinders crossing cut j are those whose row of J_c has a (structurally) non-zero entry j: joint j
+    turns one end (the moving end, on the subtree side) and not the other. Its force on that end is
+    ``F c^-1 D`` (D from the fixed to the moving end) and its moment about pin j ``-F dc/dq_j``."""
+    rows = cylinder_map.jacobian_rows()
     out = [[kinematics.ZERO] * 3 for _ in range(3)]
-    for push, ((body_from, _), (body_to, _)), (p_from, p_to), (dx, dz), inverse in zip(
-            force, cylinder_map.mounts, cylinder_map.points, cylinder_map.vector, cylinder_map.inverse_length):
-        along = push * inverse
-        fx, fz = along * dx, along * dz              # on the ``to`` body; the ``from`` body gets -f
-        for joint in range(3):                       # subtree of joint j = bodies j+1.. (base = 0)
-            inside = [(point, sign) for body, point, sign in ((body_from, p_from, -1.0), (body_to, p_to, 1.0))
-                      if body > joint]
-            if len(inside) != 1:
+    for i, ((fx, fz), push) in enumerate(zip(_moving_end_forces(cylinder_map, force), force)):
+        for joint in range(3):
+            if rows[i][joint] is kinematics.ZERO:
                 continue
-            (px, pz), sign = inside[0]
-            ox, oz = chain.origin[joint + 1]
             wrench = out[joint]
-            moment = (pz - oz) * fx - (px - ox) * fz
-            for k, value in enumerate((fx, fz, moment)):
-                wrench[k] = wrench[k] + value if sign > 0 else wrench[k] - value
+            wrench[0], wrench[1] = wrench[0] + fx, wrench[1] + fz
+            wrench[2] = wrench[2] - push * rows[i][joint]
     return out
+
+
+def _moving_end_forces(cylinder_map: cylinders.CylinderMap, force) -> list:
+    """Per cylinder, the (x, z) columns of its force on its moving end: ``F / c`` times D (cylinders)."""
+    out = []
+    for i, (push, inverse) in enumerate(zip(force, cylinder_map.inverse_length)):
+        _, (dx, dz) = cylinder_map.moving_end(i)
+        along = push * inverse
+        out.append((along * dx, along * dz))
+    return out
+
+
+def _pin_wrenches(cylinder_map: cylinders.CylinderMap, force, transmitted, shape) -> dict[str, np.ndarray]:
+    """Pin wrenches (..., 6) from the transmitted subtree forces (per joint, [fx, fz] columns) minus the
+    forces of the cylinders crossing each cut, written once into each array; my = 0 (module docstring)."""
+    rows = cylinder_map.jacobian_rows()
+    moving = _moving_end_forces(cylinder_map, force)
+    pins = {}
+    for joint, (name, (fx, fz)) in enumerate(zip(PIN_NAMES, transmitted)):
+        crossing_x, crossing_z = kinematics.ZERO, kinematics.ZERO
+        for i, (cx, cz) in enumerate(moving):
+            if rows[i][joint] is not kinematics.ZERO:
+                crossing_x, crossing_z = crossing_x + cx, crossing_z + cz
+        pin = np.zeros(tuple(shape) + (6,))
+        for k, column, crossing in ((0, fx, crossing_x), (2, fz, crossing_z)):
+            if crossing is kinematics.ZERO:
+                pin[..., k] = column
+            else:
+                np.subtract(column, crossing, out=pin[..., k])
+        pins[name] = pin
+    return pins
 
 
 def _wrench_array(columns, shape) -> np.ndarray:
@@ -236,29 +269,31 @@ def _inverse_pinocchio(arm, chain, tip_force, payload_mass) -> tuple[np.ndarray,
 
 
 def _inverse_vectorized(arm, chain, tip_force, payload_mass) -> tuple[np.ndarray, list]:
-    """Torques (N, 3) and transmitted wrenches (3 pins, each (N, 6)) by the planar Newton-Euler equations on
-    the Chain, the whole batch at once (module docstring)."""
+    """Torques (N, 3) and the transmitted forces (per pin, [fx, fz] columns, base_link axes) by the planar
+    Newton-Euler equations on the Chain, the whole batch at once (module docstring); the transmitted moment
+    about each pin is the torque."""
     g = arm.cfg.gravity_m_s2
     fx, fz = np.ascontiguousarray(tip_force[:, 0]), np.ascontiguousarray(tip_force[:, 1])
     weight = -g * payload_mass                                         # payload weight, along z
     tip_x, tip_z = chain.lever(3, kinematics.tip_local(arm))
-    payload_x, _ = chain.lever(3, arm.cfg.bucket.payload_centroid_xz_m)
+    centroid_x, centroid_z = arm.cfg.bucket.payload_centroid_xz_m
+    payload_x = chain.cos[3] * centroid_x - chain.sin[3] * centroid_z   # x of its lever (the weight is along z)
     force_x, force_z = -fx, -fz - weight                               # what the loads take off the bucket
-    moment = -(tip_x * fz - tip_z * fx) - payload_x * weight           # ... and their moment about pin C
-    tau, transmitted = [None] * 3, [None] * 3
+    moment = tip_z * fx - tip_x * fz - payload_x * weight              # ... and their moment about pin C
+    tau, transmitted = np.empty(chain.shape + (3,)), [None] * 3
     for body in (3, 2, 1):
         if body < 3:                                                   # the child subtree, moved to this pin
-            (child_x, child_z), (pin_x, pin_z) = chain.origin[body + 1], chain.origin[body]
-            moment = moment + (child_x - pin_x) * force_z - (child_z - pin_z) * force_x
-        lever = chain.lever(body, arm.coms[body - 1])
+            segment_x, segment_z = chain.segment[body]                 # child's pin - this pin
+            moment = moment + segment_x * force_z - segment_z * force_x
+        lever = chain.lever(body, arm.coms[body - 1], cache=False)
         ax, az = chain.point_acceleration(body, None, lever)           # centre of mass (eqs. 1, 17)
         mass = arm.masses[body - 1]
         inertial_x, inertial_z = mass * ax, mass * (az + g)             # m (a - g), eq. (2)
         force_x, force_z = force_x + inertial_x, force_z + inertial_z  # eq. (3): subtree balance
-        moment = moment + arm.inertias_yy[body - 1] * chain.accel[body] + lever[0] * inertial_z - lever[1] * inertial_x
-        tau[body - 1] = moment
-        transmitted[body - 1] = _wrench_array((force_x, force_z, -moment), chain.shape)   # joint axis is -y
-    return kinematics.stack_columns(tau, chain.shape), transmitted
+        moment = np.subtract(moment + arm.inertias_yy[body - 1] * chain.accel[body] + lever[0] * inertial_z,
+                             lever[1] * inertial_x, out=tau[..., body - 1])          # the joint torque
+        transmitted[body - 1] = (force_x, force_z)
+    return tau, transmitted
 
 
 def inverse_dynamics_on(arm, cylinder_map: cylinders.CylinderMap, tip_force, payload_mass,
@@ -270,10 +305,14 @@ def inverse_dynamics_on(arm, cylinder_map: cylinders.CylinderMap, tip_force, pay
     chain = cylinder_map.chain
     solve = _inverse_vectorized if backend == "vectorized" else _inverse_pinocchio
     tau, transmitted = solve(arm, chain, tip_force, payload_mass)
-    force = cylinder_forces_on(cylinder_map, _columns(tau))
-    crossing = _crossing_columns(arm, cylinder_map, force)
-    pins = {name: _subtract_planar(transmitted[k], crossing[k]) for k, name in enumerate(PIN_NAMES)}
-    return NEResult(tau=tau, cylinder_force=kinematics.stack_columns(force, chain.shape), pin_force=pins)
+    cylinder_force = np.empty(tau.shape)
+    force = cylinder_forces_on(cylinder_map, _columns(tau), out=cylinder_force)
+    if backend == "vectorized":
+        pins = _pin_wrenches(cylinder_map, force, transmitted, chain.shape)
+    else:
+        crossing = _crossing_columns(arm, cylinder_map, force)
+        pins = {name: _subtract_planar(transmitted[k], crossing[k]) for k, name in enumerate(PIN_NAMES)}
+    return NEResult(tau=tau, cylinder_force=cylinder_force, pin_force=pins)
 
 
 def inverse_dynamics(arm, q, qd, qdd, tip_force=None, payload_mass=None, backend: str = "vectorized"
@@ -344,12 +383,14 @@ def chamber_pressures(arm, cylinder_force) -> np.ndarray:
     specs = arm.cylinder_specs
     head = np.array([s.count * np.pi / 4.0 * s.bore_m ** 2 for s in specs])
     annulus = np.array([s.count * np.pi / 4.0 * (s.bore_m ** 2 - s.rod_m ** 2) for s in specs])
-    return force / np.where(force >= 0.0, head, -annulus)         # -F / A_rod, the same rounding
+    area = np.where(force >= 0.0, head, -annulus)
+    return np.divide(force, area, out=area)                      # -F / A_rod, the same rounding
 
 
 def power(cylinder_force, cylinder_rate) -> np.ndarray:
     """Hydraulic power per cylinder ``|F c_dot|`` (..., 3) W, eq. (5)."""
-    return np.abs(np.asarray(cylinder_force, dtype=float) * np.asarray(cylinder_rate, dtype=float))
+    product = np.asarray(cylinder_force, dtype=float) * np.asarray(cylinder_rate, dtype=float)
+    return np.abs(product, out=product)
 
 
 def total_power(cylinder_power) -> np.ndarray:
@@ -362,14 +403,20 @@ def energy(t, power_series) -> np.ndarray:
     """Cumulative trapezoid ``int P dt`` along the time axis 0 (J), starting at 0, of a series (N,) or (N, k).
 
     The rule and the rounding of ``scipy.integrate.cumulative_trapezoid(..., axis=0, initial=0)``: strips
-    ``dt (P_i + P_i+1) / 2`` summed in order; each column on its own (contiguous), which numpy sums several
-    times faster than a running sum down axis 0 of the whole (N, k) array."""
+    ``dt (P_i + P_i+1) / 2`` summed in order (computed as ``(P_i + P_i+1) (dt / 2)``: halving is exact, so
+    the same numbers); each column on its own (contiguous), which numpy sums several times faster than a
+    running sum down axis 0 of the whole (N, k) array."""
     power_series = np.asarray(power_series, dtype=float)
-    step = np.diff(np.asarray(t, dtype=float))
+    half_step = np.diff(np.asarray(t, dtype=float))
+    half_step *= 0.5
     columns = power_series.reshape(power_series.shape[0], -1)
     out = np.empty_like(columns)
     out[:1] = 0.0
+    strips = np.empty_like(half_step)
     for k in range(columns.shape[1]):                # the k columns (cylinders), not the samples
-        column = np.ascontiguousarray(columns[:, k])
-        out[1:, k] = np.cumsum(step * (column[1:] + column[:-1]) / 2.0)
+        column = columns[:, k]
+        np.add(column[1:], column[:-1], out=strips)
+        strips *= half_step
+        np.cumsum(strips, out=strips)
+        out[1:, k] = strips
     return out.reshape(power_series.shape)

@@ -26,13 +26,16 @@ velocities):
 Speed: every formula works on :class:`Chain`, which holds the pins, the link angles and their cosines and
 sines as *columns* (one array per quantity with the batch's leading shape, computed once and reused by the
 forward kinematics, the Jacobians, the cylinders and the dynamics), or as plain floats for a single sample
-given as Python floats (the force condition's time stepper: ``math``, no numpy overhead). Small 3x3
-systems are solved per sample by the adjugate over columns (:class:`Solver3`), not by batched LAPACK.
+given as Python floats (the force condition's time stepper: ``math``, no numpy overhead). Small systems
+are solved per sample in closed form over columns, not by batched LAPACK: the tip's rates as a 2x2 system
+in the link rates (Cramer's rule, :func:`inverse_motion_chain`), the cylinders' lower-triangular Jacobian
+by substitution (:func:`solve_lower_triangular`).
 
 The inverse (section 2.2: the tip position alone does not fix the joints, so the bucket angle phi is
 prescribed) is closed form: wrist C = tip - l3 e(phi), the law of cosines in triangle A-B-C gives theta2
 (the branch whose sign is that of the stick joint's range: theta2 < 0 for this shovel), then theta1, and
-theta3 = phi - theta1 - theta2.
+theta3 = phi - theta1 - theta2. The same triangle gives e(phi1) and e(phi2) algebraically, and e(phi3) =
+e(phi) is known: the Chain of the inverse evaluates no trigonometric function again.
 
 Every function takes a single sample (q.shape == (3,)) or a batch (..., 3) and returns the same leading
 shape; there are no Python loops over samples.
@@ -160,30 +163,29 @@ def matrix_vector(rows: Matrix3, x: Sequence[Column]) -> List[Column]:
     return [row[0] * x[0] + row[1] * x[1] + row[2] * x[2] for row in rows]
 
 
-class Solver3:
-    """``M x = r`` for a 3x3 matrix of columns (one matrix per sample) by the adjugate (Cramer's rule):
-    factored once, solved for any number of right-hand sides; ZERO entries of M cost nothing."""
-
-    def __init__(self, rows: Matrix3):
-        (a, b, c), (d, e, f), (g, h, i) = rows
-        cofactors = ((e * i - f * h, f * g - d * i, d * h - e * g),
-                     (c * h - b * i, a * i - c * g, b * g - a * h),
-                     (b * f - c * e, c * d - a * f, a * e - b * d))
-        self.adjugate = transpose(cofactors)
-        self.inverse_determinant = 1.0 / (a * cofactors[0][0] + b * cofactors[0][1] + c * cofactors[0][2])
-
-    def solve(self, rhs: Sequence[Column]) -> List[Column]:
-        """x (3 columns) with M x = rhs."""
-        return [(row[0] * rhs[0] + row[1] * rhs[1] + row[2] * rhs[2]) * self.inverse_determinant
-                for row in self.adjugate]
+def solve_lower_triangular(rows: Matrix3, rhs: Sequence[Column], transposed: bool = False,
+                           out: Optional[np.ndarray] = None) -> List[Column]:
+    """x (3 columns) with ``L x = rhs``, or ``L^T x = rhs`` when ``transposed``, for a lower-triangular 3x3
+    matrix of columns (the entries above the diagonal are not read), by substitution; ZERO entries cost
+    nothing. ``out``: an array ``shape + (3,)`` to write x into (the columns returned are then its views)."""
+    x: List[Column] = [ZERO, ZERO, ZERO]
+    order = (2, 1, 0) if transposed else (0, 1, 2)
+    for i in order:
+        value = rhs[i]
+        for j in order[:order.index(i)]:             # the unknowns already found
+            entry = rows[j][i] if transposed else rows[i][j]
+            value = value - entry * x[j]
+        x[i] = value / rows[i][i] if out is None else np.divide(value, rows[i][i], out=out[..., i])
+    return x
 
 
 # ------------------------------------------------------------------------------------ the chain at q
 class Chain:
     """The arm at joint angles q, each quantity computed once and reused by every formula of this module,
     of ``cylinders`` and of ``dynamics``: the joint and link angles with their cosines and sines, the pins
-    A, B, C (eqs. 10-11) and, after :meth:`set_motion`, the link rates and accelerations and the pins'
-    velocities and accelerations (eqs. 16-17).
+    A, B, C (eqs. 10-11) with the segments s1 = B - A, s2 = C - B between them and, after
+    :meth:`set_motion`, the link rates and accelerations and the pins' accelerations (eqs. 16-17; their
+    velocities and the link angles are computed when first asked for).
 
     Everything is held as columns (:data:`Column`); bodies are numbered 0 base, 1 boom, 2 stick, 3 bucket,
     and joint j (0..2) turns body j + 1 and everything after it about the pin ``origin[j + 1]``.
@@ -191,56 +193,64 @@ class Chain:
     :meth:`add_link` extends it joint by joint (the sequential inverse of ``cylinders``).
 
     The link angles phi_k are sums of joint angles; their cosines and sines follow from those of the
-    joint angles by the angle-addition formulas, so the trigonometric functions run once per joint.
+    joint angles by the angle-addition formulas, so the trigonometric functions run once per joint (or not
+    at all when the caller hands them over: ``link_cos_sin``, per link (cos phi_k, sin phi_k)).
     """
 
-    def __init__(self, arm: Arm, q: Optional[Union[np.ndarray, Sequence[float]]] = None):
+    def __init__(self, arm: Arm, q: Optional[Union[np.ndarray, Sequence[float]]] = None,
+                 link_cos_sin: Optional[Sequence[Pair]] = None):
         self.arm = arm
         self.lengths: Tuple[float, float, float] = tuple(arm.lengths.tolist())
         self.math = np
         self.shape: Tuple[int, ...] = ()
         self.theta: List[Column] = []
-        self.angle: List[Column] = [0.0]             # per body: base 0, then phi1, phi2, phi3
+        self._angle: List[Column] = [0.0]            # per body: base 0, then phi1, phi2, phi3 (see angle)
         self.cos: List[Column] = [1.0]
         self.sin: List[Column] = [ZERO]
         ax, az = arm.boom_foot.tolist()
         self.origin: List[Pair] = [(0.0, 0.0), (ax, az)]
+        self.segment: List[Pair] = [(ZERO, ZERO)]    # per body k = 1, 2: s_k = origin[k + 1] - origin[k]
         self.joint_rates: Optional[List[Column]] = None
         self.joint_accels: Optional[List[Column]] = None
         self.rate: Optional[List[Column]] = None
         self.rate_squared: Optional[List[Column]] = None
         self.accel: Optional[List[Column]] = None
-        self.origin_velocity: Optional[List[Pair]] = None
         self.origin_acceleration: Optional[List[Pair]] = None
+        self._origin_velocity: Optional[List[Pair]] = None
         self._motion_arrays: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
         self._levers: dict = {}
         if q is not None:
             columns = [q[..., k] for k in range(3)] if isinstance(q, np.ndarray) else q
-            for theta in columns:
-                self.add_link(theta)
+            for k, theta in enumerate(columns):
+                self.add_link(theta, None if link_cos_sin is None else link_cos_sin[k])
 
     # ------------------------------------------------------------------ construction
-    def add_link(self, theta: Column) -> None:
-        """Append the next joint angle (boom, then stick, then bucket)."""
+    def add_link(self, theta: Column, link_cos_sin: Optional[Pair] = None) -> None:
+        """Append the next joint angle (boom, then stick, then bucket). ``link_cos_sin``: the cosine and sine
+        of the link's absolute angle phi_k when the caller already has them (the inverse kinematics),
+        else they follow from those of theta."""
         k = len(self.theta)
         if k == 0:
             self.math = column_math(theta)
             self.shape = np.shape(theta)
-        c, s = self.math.cos(theta), self.math.sin(theta)
         self.theta.append(theta)
-        if k == 0:
-            self.angle.append(theta)
-            self.cos.append(c)
-            self.sin.append(s)
+        if link_cos_sin is not None:
+            link_cos, link_sin = link_cos_sin
         else:
-            parent_cos, parent_sin = self.cos[k], self.sin[k]
-            self.angle.append(self.angle[k] + theta)
-            self.cos.append(parent_cos * c - parent_sin * s)
-            self.sin.append(parent_sin * c + parent_cos * s)
-        if k < 2:
+            c, s = self.math.cos(theta), self.math.sin(theta)
+            if k == 0:
+                link_cos, link_sin = c, s
+            else:
+                parent_cos, parent_sin = self.cos[k], self.sin[k]
+                link_cos, link_sin = parent_cos * c - parent_sin * s, parent_sin * c + parent_cos * s
+        self.cos.append(link_cos)
+        self.sin.append(link_sin)
+        if k < 2:                                    # the pin of the next body: B (eq. 10), C (eq. 11)
             ox, oz = self.origin[k + 1]
             length = self.lengths[k]
-            self.origin.append((ox + length * self.cos[k + 1], oz + length * self.sin[k + 1]))
+            sx, sz = length * link_cos, length * link_sin
+            self.segment.append((sx, sz))
+            self.origin.append((ox + sx, oz + sz))
 
     def set_motion(self, qd, qdd=None) -> "Chain":
         """Set joint rates qd and accelerations qdd (arrays (..., 3) or three columns; qdd None: zero, the
@@ -251,25 +261,52 @@ class Chain:
             rates = [qd[..., k] for k in range(3)] if isinstance(qd, np.ndarray) else list(qd)
             w1 = rates[0]
             w2 = w1 + rates[1]
-            self.joint_rates, self.rate = qd if isinstance(qd, list) else rates, [ZERO, w1, w2, w2 + rates[2]]
-            self.rate_squared = [w * w for w in self.rate]   # the centripetal factor of every eq. (17)
-            velocity = [(ZERO, ZERO), (ZERO, ZERO)]
-            for body in (1, 2):                      # pin of body + 1 = origin + l e(phi) (eq. 16)
-                w, length = self.rate[body], self.lengths[body - 1]
-                (vx, vz), ex, ez = velocity[body], length * self.cos[body], length * self.sin[body]
-                velocity.append((vx - w * ez, vz + w * ex))
-            self.origin_velocity = velocity
+            self.set_link_rates(qd if isinstance(qd, list) else rates, [ZERO, w1, w2, w2 + rates[2]])
         a1 = accels[0]
         a2 = a1 + accels[1]
-        self.joint_accels, self.accel = accels, [ZERO, a1, a2, a2 + accels[2]]
+        return self.set_link_accelerations(accels, [ZERO, a1, a2, a2 + accels[2]])
+
+    def set_link_rates(self, joint_rates: List[Column], link_rates: List[Column]) -> "Chain":
+        """Set the joint rates and the link rates phid_k (per body, base ZERO first) that go with them, when
+        the caller has both (:meth:`set_motion` sums the joint rates; the inverse kinematics solves for
+        the link rates); the accelerations must be set next (:meth:`set_link_accelerations`)."""
+        self.joint_rates, self.rate = joint_rates, link_rates
+        self.rate_squared = [w * w for w in link_rates]   # the centripetal factor of every eq. (17)
+        self._origin_velocity = None
+        return self
+
+    def set_link_accelerations(self, joint_accels: List[Column], link_accels: List[Column]) -> "Chain":
+        """Set the joint accelerations and the link accelerations phidd_k that go with them (see
+        :meth:`set_link_rates`); the pins' accelerations follow (eq. 17)."""
+        self.joint_accels, self.accel = joint_accels, link_accels
         acceleration = [(ZERO, ZERO), (ZERO, ZERO)]
-        for body in (1, 2):                          # eq. (17) for the pins
-            w2, alpha, length = self.rate_squared[body], self.accel[body], self.lengths[body - 1]
-            (ax, az), ex, ez = acceleration[body], length * self.cos[body], length * self.sin[body]
-            acceleration.append((ax - alpha * ez - w2 * ex, az + alpha * ex - w2 * ez))
+        for body in (1, 2):                          # pin of body + 1 = origin + s_body (eq. 17)
+            w2, alpha, (sx, sz) = self.rate_squared[body], self.accel[body], self.segment[body]
+            ax, az = acceleration[body]
+            acceleration.append((ax - alpha * sz - w2 * sx, az + alpha * sx - w2 * sz))
         self.origin_acceleration = acceleration
         self._motion_arrays = None
         return self
+
+    @property
+    def angle(self) -> List[Column]:
+        """The link angles per body: base 0, then phi1, phi2, phi3 (sums of the joint angles so far),
+        computed on first use."""
+        angles = self._angle
+        for theta in self.theta[len(angles) - 1:]:
+            angles.append(theta if len(angles) == 1 else angles[-1] + theta)
+        return angles
+
+    @property
+    def origin_velocity(self) -> Optional[List[Pair]]:
+        """The pins' velocities (eq. 16), computed on first use once the rates are set."""
+        if self._origin_velocity is None and self.rate is not None:
+            velocity = [(ZERO, ZERO), (ZERO, ZERO)]
+            for body in (1, 2):                      # pin of body + 1 = origin + s_body (eq. 16)
+                w, (sx, sz), (vx, vz) = self.rate[body], self.segment[body], velocity[body]
+                velocity.append((vx - w * sz, vz + w * sx))
+            self._origin_velocity = velocity
+        return self._origin_velocity
 
     def motion_arrays(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, qd, qdd as arrays ``shape + (3,)`` of a batch chain with its motion set, stacked once per
@@ -279,14 +316,22 @@ class Chain:
                                         (self.theta, self.joint_rates, self.joint_accels))
         return self._motion_arrays
 
+    def share_motion_arrays(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
+        """Hand over q, qd, qdd arrays ``shape + (3,)`` whose columns are the chain's joint angles, rates
+        and accelerations, so that :meth:`motion_arrays` returns them instead of stacking copies."""
+        self._motion_arrays = (q, qd, qdd)
+
     # ------------------------------------------------------------------ points of the bodies
-    def lever(self, body: int, local) -> Pair:
+    def lever(self, body: int, local, cache: bool = True) -> Pair:
         """R(phi_body) p: the point ``local`` of ``body`` from the body's origin, in base_link axes (a body
         point's lever can be computed once and handed to the methods below). The lever of a fixed point
-        given as a pair of floats (the tip, a centre of mass, a cylinder mount) is computed once per chain
-        and reused (a body's angle does not change once its link is added)."""
+        given as a pair of floats (the tip, a centre of mass) is computed once per chain and reused (a
+        body's angle does not change once its link is added), unless ``cache`` is False (a lever needed
+        once, e.g. a cylinder mount's: ``cylinders.CylinderMap`` keeps what it derives from it)."""
         if isinstance(local, np.ndarray):
             return self._rotate(body, local[..., 0], local[..., 1])
+        if not cache:
+            return self._rotate(body, *local)
         key = (body, *local)
         lever = self._levers.get(key)
         if lever is None:
@@ -332,6 +377,16 @@ class Chain:
             else:
                 columns.append((ZERO, ZERO))
         return columns
+
+
+def point_array(chain: Chain, body: int, local: Tuple[float, float]) -> np.ndarray:
+    """Base_link (x, z) of a fixed body point of a batch chain as one array ``chain.shape + (2,)`` (eq. 12),
+    written in place (what ``stack_columns(chain.point(body, local), chain.shape)`` gives)."""
+    (ox, oz), (rx, rz) = chain.origin[body], chain.lever(body, local)
+    out = np.empty(chain.shape + (2,))
+    np.add(ox, rx, out=out[..., 0])
+    np.add(oz, rz, out=out[..., 1])
+    return out
 
 
 def tip_local(arm: Arm) -> Tuple[float, float]:
@@ -506,6 +561,12 @@ def inverse(arm: Arm, tip_xz: np.ndarray, phi: np.ndarray) -> np.ndarray:
     Closed form (wrist, law of cosines); ReachError for the first sample that is not finite, too far,
     too close or outside the joint limits.
     """
+    return _inverse(arm, tip_xz, phi)[0]
+
+
+def _inverse(arm: Arm, tip_xz, phi) -> Tuple[np.ndarray, Tuple[Pair, Pair, Pair]]:
+    """:func:`inverse`, and the cosines and sines of the three link angles phi1, phi2, phi3 at q, which the
+    closed form gives without evaluating them again from q (for :class:`Chain`)."""
     tip = np.asarray(tip_xz, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
     shape = np.broadcast_shapes(tip.shape[:-1], phi.shape)
@@ -519,10 +580,12 @@ def inverse(arm: Arm, tip_xz: np.ndarray, phi: np.ndarray) -> np.ndarray:
     check_finite(describe, tip_xz=tip.reshape(-1, 2), phi=phi.reshape(-1))
     l1, l2, l3 = (float(v) for v in arm.lengths)
     ax, az = (float(v) for v in arm.boom_foot)
-    wrist_x = tip[..., 0] - l3 * np.cos(phi) - ax
-    wrist_z = tip[..., 1] - l3 * np.sin(phi) - az
+    cos_phi, sin_phi = np.cos(phi), np.sin(phi)
+    wrist_x = tip[..., 0] - l3 * cos_phi - ax
+    wrist_z = tip[..., 1] - l3 * sin_phi - az
     r = np.sqrt(wrist_x * wrist_x + wrist_z * wrist_z)
-    cos2 = (r * r - (l1 ** 2 + l2 ** 2)) / (2.0 * l1 * l2)
+    r_squared = r * r
+    cos2 = (r_squared - (l1 ** 2 + l2 ** 2)) / (2.0 * l1 * l2)
     flat_r = r.reshape(-1)
     failures = [(index, reason, bound, relation) for index, reason, bound, relation in (
         (_first(flat_r > l1 + l2), "too far", l1 + l2, "more than l1 + l2"),
@@ -534,18 +597,51 @@ def inverse(arm: Arm, tip_xz: np.ndarray, phi: np.ndarray) -> np.ndarray:
                          f"the boom foot, {relation} = {bound:.6g} m ({reason})", None, float(flat_r[index]))
 
     cos2 = np.clip(cos2, -1.0, 1.0)
-    theta2 = elbow_sign(arm) * np.arccos(cos2)
-    sin2 = np.sin(theta2)
-    theta1 = np.arctan2(wrist_z, wrist_x) - np.arctan2(l2 * sin2, l1 + l2 * cos2)
-    theta3 = phi - theta1 - theta2
-    q = wrap_to_limits(arm, stack_columns((theta1, theta2, theta3), shape))
+    q = np.empty(shape + (3,))
+    theta1, theta2, theta3 = q[..., 0], q[..., 1], q[..., 2]
+    sign = elbow_sign(arm)
+    np.multiply(sign, np.arccos(cos2), out=theta2)
+    sin2 = np.sqrt((1.0 - cos2) * (1.0 + cos2))     # |sin theta2| ((1 - cos2) exact: accurate near 0 too)
+    # the wrist in the boom frame is (l1 + l2 cos2, l2 sin2) = r e(beta), in base_link r e(alpha), and
+    # theta1 = alpha - beta: e(theta1) = (e(alpha) . e(beta), e(beta) x e(alpha)) without trigonometry
+    along, across = l1 + l2 * cos2, (sign * l2) * sin2
+    sin2 = sin2 if sign > 0.0 else -sin2
+    inverse_r_squared = 1.0 / r_squared
+    cos1 = (wrist_x * along + wrist_z * across) * inverse_r_squared
+    sin1 = (wrist_z * along - wrist_x * across) * inverse_r_squared
+    np.arctan2(sin1, cos1, out=theta1)
+    np.subtract(phi - theta1, theta2, out=theta3)
+    link_cos_sin = ((cos1, sin1), (cos1 * cos2 - sin1 * sin2, sin1 * cos2 + cos1 * sin2), (cos_phi, sin_phi))
+    _wrap_and_check_limits(arm, q, describe)
+    return q, link_cos_sin
+
+
+def _wrap_and_check_limits(arm: Arm, q: np.ndarray, describe) -> None:
+    """:func:`wrap_to_limits` of q in place, then :func:`check_joint_limits`. A column already inside its
+    joint limits is inside its 2 pi window too (a joint range is narrower than 2 pi) and is kept as it is;
+    a column that is not takes the general path (the wrap, then the first sample outside the limits)."""
+    if q.size == 0:
+        return
+    inside = [arm.joint_lower[j] <= q[..., j].min() and q[..., j].max() <= arm.joint_upper[j]
+              and arm.joint_upper[j] - arm.joint_lower[j] < 2.0 * np.pi for j in range(3)]
+    if all(inside):
+        return
+    q[...] = wrap_to_limits(arm, q)
     check_joint_limits(arm, q, describe)
-    return q
 
 
 def inverse_motion_chain(arm: Arm, tip_xz, tip_vel, tip_acc, phi, phid, phidd) -> Tuple[np.ndarray, Chain]:
-    """q (..., 3) and the Chain at q with qd and qdd set, from the tip's motion (see :func:`inverse_motion`)."""
-    q = inverse(arm, tip_xz, phi)
+    """q (..., 3) and the Chain at q with qd and qdd set, from the tip's motion (see :func:`inverse_motion`).
+
+    The rates come from eq. (16) written with the link rates phid_k = theta1d + ... + theta_kd and the
+    segments s1 = B - A, s2 = C - B, s3 = tip - C: the tip velocity is v = sum_k phid_k perp(s_k) with
+    phid_3 = phid given, so (phid_1, phid_2) solve the 2x2 system phid_1 perp(s1) + phid_2 perp(s2) = u,
+    u = v - phid perp(s3), by Cramer's rule: phid_1 = u . s2 / D, phid_2 = -u . s1 / D, D = s1 x s2
+    = l1 l2 sin(theta2) (the tip Jacobian's determinant). Eq. (17), a = sum_k (phidd_k perp(s_k) - phid_k^2
+    s_k), gives the link accelerations by the same system with u = a - phidd perp(s3) + sum_k phid_k^2 s_k.
+    The joint rates are the differences of the link rates.
+    """
+    q, link_cos_sin = _inverse(arm, tip_xz, phi)
     shape = q.shape[:-1]
     vel = np.broadcast_to(np.asarray(tip_vel, dtype=np.float64), shape + (2,))
     acc = np.broadcast_to(np.asarray(tip_acc, dtype=np.float64), shape + (2,))
@@ -553,12 +649,34 @@ def inverse_motion_chain(arm: Arm, tip_xz, tip_vel, tip_acc, phi, phid, phidd) -
     phidd = np.broadcast_to(np.asarray(phidd, dtype=np.float64), shape)
     check_finite(lambda i: f"point {i}", tip_vel=vel.reshape(-1, 2), tip_acc=acc.reshape(-1, 2),
                  phid=phid.reshape(-1), phidd=phidd.reshape(-1))
-    chain = Chain(arm, q)
-    jacobian = Solver3(tip_jacobian_rows(chain))
-    qd = jacobian.solve((vel[..., 0], vel[..., 1], phid))
-    bias_x, bias_z = chain.set_motion(qd).point_acceleration(3, tip_local(arm))
-    qdd = jacobian.solve((acc[..., 0] - bias_x, acc[..., 1] - bias_z, phidd))
-    return q, chain.set_motion(qd, qdd)
+    chain = Chain(arm, q, link_cos_sin)
+    (s1x, s1z), (s2x, s2z) = chain.segment[1], chain.segment[2]
+    s3x, s3z = chain.lever(3, tip_local(arm))
+    inverse_d = 1.0 / (s1x * s2z - s1z * s2x)
+
+    def link_rates(ux, uz) -> Tuple[np.ndarray, np.ndarray]:
+        return (ux * s2x + uz * s2z) * inverse_d, (ux * s1x + uz * s1z) * -inverse_d
+
+    qd, qdd = np.empty(shape + (3,)), np.empty(shape + (3,))
+    w1, w2 = link_rates(vel[..., 0] + phid * s3z, vel[..., 1] - phid * s3x)
+    rates = _differences(qd, w1, w2, phid)
+    chain.set_link_rates(rates, [ZERO, w1, w2, phid])
+    _, square1, square2, square3 = chain.rate_squared
+    a1, a2 = link_rates(acc[..., 0] + phidd * s3z + square1 * s1x + square2 * s2x + square3 * s3x,
+                        acc[..., 1] - phidd * s3x + square1 * s1z + square2 * s2z + square3 * s3z)
+    chain.set_link_accelerations(_differences(qdd, a1, a2, phidd), [ZERO, a1, a2, phidd])
+    chain.share_motion_arrays(q, qd, qdd)
+    return q, chain
+
+
+def _differences(out: np.ndarray, first, second, third) -> List[np.ndarray]:
+    """Joint rates (or accelerations) from the link rates: ``out[..., :] = (first, second - first, third -
+    second)``; returns the three columns of ``out``."""
+    columns = [out[..., k] for k in range(3)]
+    columns[0][...] = first
+    np.subtract(second, first, out=columns[1])
+    np.subtract(third, second, out=columns[2])
+    return columns
 
 
 def inverse_motion(arm: Arm, tip_xz, tip_vel, tip_acc, phi, phid, phidd

@@ -115,13 +115,13 @@ def _commanded_at(commanded: TipPath, t: np.ndarray) -> np.ndarray:
 def _result(arm: Arm, mixed: conditions.MixedResult, load: soil.SoilLoad, commanded: TipPath | None,
             profile: str, condition: str, drift_m: float | None = None) -> DigResult:
     """A DigResult from the mixed condition and the soil load it used."""
-    weight = np.zeros_like(load.force_xz)
-    weight[:, 1] = -arm.cfg.gravity_m_s2 * load.payload_mass
+    bucket_load = load.force_xz.copy()              # the digging force plus the weight [0, -m g]
+    bucket_load[:, 1] -= arm.cfg.gravity_m_s2 * load.payload_mass
     tip_commanded = None if commanded is None else _commanded_at(commanded, mixed.t)
     duration = commanded.duration if commanded is not None else float(mixed.t[-1] - mixed.t[0])
     return DigResult(**{f.name: getattr(mixed, f.name) for f in fields(mixed)},
                      cfg=arm.cfg, profile=profile, condition=condition, duration_s=duration,
-                     tip_commanded_xz=tip_commanded, commanded=commanded, bucket_load_xz=load.force_xz + weight,
+                     tip_commanded_xz=tip_commanded, commanded=commanded, bucket_load_xz=bucket_load,
                      cut_volume=load.cut_volume, soil_load=load, drift_m=drift_m)
 
 
@@ -155,11 +155,21 @@ def run_dig(cfg_or_arm: ExcavatorConfig | Arm, profile: str = "medium", duration
         raise ValueError(f"condition = {condition!r}: unknown: choose one of {', '.join(CONDITIONS)}")
     arm = _arm(cfg_or_arm)
     commanded = dig_path(arm.cfg, profile, duration, path, rate_hz)
-    motion, cylinder_map = conditions.displacement_map(arm, commanded)
-    load = soil.resistance(arm.cfg, commanded.t, commanded.xz, commanded.derivatives().vel, commanded.phi)
-    mixed = conditions.mixed(arm, motion.t, motion.c, motion.cd, motion.cdd, load, cylinder_map=cylinder_map)
-    result = _result(arm, mixed, load, commanded, commanded.name, "mixed")
+    load, step = _path_dynamics(arm, commanded)
+    result = _result(arm, conditions.mixed_outputs(arm, step), load, commanded, commanded.name, "mixed")
     return result if condition == "mixed" else _run_force(arm, result)
+
+
+def _path_dynamics(arm: Arm, commanded: TipPath) -> tuple[soil.SoilLoad, conditions.MixedDynamics]:
+    """Displacement, soil load and the mixed condition's dynamics of a commanded path, on the displacement's
+    CylinderMap (``conditions.mixed_dynamics``). The map and its chain live in this scope only: their
+    columns are freed before the mixed condition's outputs are allocated."""
+    motion, cylinder_map = conditions.displacement_map(arm, commanded)
+    chain = cylinder_map.chain                       # its bucket angle is phi: cos and sin computed once
+    load = soil.resistance(arm.cfg, commanded.t, commanded.xz, commanded.derivatives().vel, commanded.phi,
+                           phi_cos_sin=(chain.cos[3], chain.sin[3]))
+    return load, conditions.mixed_dynamics(arm, motion.t, motion.c, motion.cd, motion.cdd, load,
+                                           cylinder_map=cylinder_map)
 
 
 def _run_force(arm: Arm, reference: DigResult) -> DigResult:

@@ -96,21 +96,42 @@ def _accumulate(cfg, tip_xz: np.ndarray, history: _History | None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Depth h, signed cut area, cut volume V_s and horizontal travel at the samples ``tip_xz`` (N, 2)
     following ``history`` (None: the first sample starts the path, nothing cut yet)."""
+    if history is None:
+        return _accumulate_path(cfg, tip_xz)
     face = FaceFrame.from_config(cfg)
-    first = tip_xz[0] if history is None else np.array(history.xz)
+    first = np.array(history.xz)
     points = np.concatenate((first[None, :], tip_xz), axis=0)
     s, d = face.coordinates(points[:, 0], points[:, 1])
     depth_at_points = face.depth(points[:, 1], d)    # the last sample of the history first
     depth = depth_at_points[1:]                      # = trajectories.depth_beneath_face(cfg, tip_xz)
-    if history is None:
-        history = _History(xz=tuple(first.tolist()), depth=float(depth[0]), area=0.0, cut_volume=0.0,
-                           horizontal_travel=0.0)
     depths = np.concatenate(([history.depth], depth))
     area = history.area + area_along_face(s, depth_at_points)[1:]     # = trajectories.cut_area(cfg, points)
     touches = (depths[1:] > 0.0) | (depths[:-1] > 0.0)
     travel = history.horizontal_travel + np.cumsum(np.where(touches, np.abs(np.diff(points[:, 0])), 0.0))
     volume = np.maximum(history.cut_volume, cfg.bucket.width_m * np.maximum.accumulate(area))
     return depth, area, volume, travel
+
+
+def _accumulate_path(cfg, tip_xz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_accumulate` of a path from its start (no history): the area and the travel start at 0 and
+    sum the strips between consecutive samples; while no strip is negative (the tip never backs along the
+    face) the running maximum of the area is the area itself."""
+    face = FaceFrame.from_config(cfg)
+    x, z = tip_xz[:, 0], tip_xz[:, 1]
+    s, d = face.coordinates(x, z)
+    depth = face.depth(z, d)                         # = trajectories.depth_beneath_face(cfg, tip_xz)
+    n = depth.shape[0]
+    strips = 0.5 * (depth[1:] + depth[:-1]) * np.diff(s)
+    area = np.empty(n)                               # = trajectories.cut_area(cfg, tip_xz)
+    area[:1] = 0.0
+    np.cumsum(strips, out=area[1:])
+    inside = depth > 0.0
+    touches = inside[1:] | inside[:-1]
+    travel = np.empty(n)
+    travel[:1] = 0.0
+    np.cumsum(np.where(touches, np.abs(np.diff(x)), 0.0), out=travel[1:])
+    cut = area if (strips >= 0.0).all() else np.maximum.accumulate(area)
+    return depth, area, cfg.bucket.width_m * cut, travel
 
 
 def _terms(cfg, soil, depth, volume, travel):
@@ -124,16 +145,40 @@ def _terms(cfg, soil, depth, volume, travel):
     return cutting, friction, filling
 
 
-def _eq4(cfg, soil, t, tip_vel, phi, depth, volume, travel) -> SoilLoad:
-    """Eq. (4), its direction and the payload, from the per-sample state (all arrays of shape (N,))."""
+def _eq4(cfg, soil, t, tip_vel, phi, depth, volume, travel, phi_cos_sin=None) -> SoilLoad:
+    """Eq. (4), its direction and the payload, from the per-sample state (all arrays of shape (N,));
+    ``phi_cos_sin``: cos and sin of phi when the caller has them.
+
+    The direction needs no further trigonometry: e(beta) follows from e(phi) and the constant bottom angle
+    by the angle-addition formulas, and cos, sin of beta - th_dg from e(th_dg) = v / |v|."""
     cutting, friction, filling = _terms(cfg, soil, depth, volume, travel)
     resistance = cutting + friction + filling
-    bottom = np.asarray(phi, dtype=float) + cfg.bucket.bottom_angle_rad
-    speed_squared = tip_vel[:, 0] * tip_vel[:, 0] + tip_vel[:, 1] * tip_vel[:, 1]
-    digging = np.where(speed_squared > 0.0, np.arctan2(tip_vel[:, 1], tip_vel[:, 0]), bottom)
-    force = -resistance[:, None] * np.stack((np.cos(bottom), np.sin(bottom)), axis=-1)
+    theta_b = cfg.bucket.bottom_angle_rad
+    bottom = np.asarray(phi, dtype=float) + theta_b
+    if phi_cos_sin is None:
+        cos_bottom, sin_bottom = np.cos(bottom), np.sin(bottom)
+    else:
+        cos_phi, sin_phi = phi_cos_sin
+        cos_b, sin_b = math.cos(theta_b), math.sin(theta_b)
+        cos_bottom, sin_bottom = cos_phi * cos_b - sin_phi * sin_b, sin_phi * cos_b + cos_phi * sin_b
+    vx, vz = tip_vel[:, 0], tip_vel[:, 1]
+    speed_squared = vx * vx + vz * vz
+    moving = speed_squared > 0.0
+    at_rest = not moving.all()
+    digging = np.where(moving, np.arctan2(vz, vx), bottom) if at_rest else np.arctan2(vz, vx)
+    speed = np.sqrt(speed_squared)
+    inverse_speed = np.divide(1.0, speed, out=np.zeros_like(speed), where=moving) if at_rest else 1.0 / speed
+    along_x, along_z = vx * inverse_speed, vz * inverse_speed          # e(th_dg); 0 at rest
+    cos_relative = cos_bottom * along_x + sin_bottom * along_z          # cos(beta - th_dg)
+    sin_relative = sin_bottom * along_x - cos_bottom * along_z          # sin(beta - th_dg)
+    if at_rest:
+        cos_relative[~moving] = 1.0                                    # th_dg = beta (sin is 0 there)
+    force = np.empty(resistance.shape + (2,))
+    against = -resistance
+    np.multiply(against, cos_bottom, out=force[:, 0])
+    np.multiply(against, sin_bottom, out=force[:, 1])
     return SoilLoad(t=t, force_xz=force, resistance=resistance,
-                    tangential=resistance * np.cos(bottom - digging), normal=resistance * np.sin(bottom - digging),
+                    tangential=resistance * cos_relative, normal=resistance * sin_relative,
                     digging_angle=digging, bottom_angle=bottom, depth=depth, cut_volume=volume,
                     horizontal_travel=travel, payload_mass=cfg.material.density_kg_m3 * volume,
                     cutting=cutting, friction=friction, filling=filling)
@@ -157,13 +202,14 @@ def _as_samples(t, tip_xz, tip_vel, phi) -> tuple[np.ndarray, np.ndarray, np.nda
     return t, tip_xz, tip_vel, phi
 
 
-def resistance(cfg, t, tip_xz, tip_vel, phi, soil_set: str | None = None) -> SoilLoad:
+def resistance(cfg, t, tip_xz, tip_vel, phi, soil_set: str | None = None, phi_cos_sin=None) -> SoilLoad:
     """Eq. (4) along a whole tip path at once: times ``t`` (N,), tip points ``tip_xz`` (N, 2) and
     velocities ``tip_vel`` (N, 2) in base_link, bucket angle ``phi`` (N,). The first sample starts the
-    path (nothing cut yet). ``soil_set`` names a config soil set (default ``soil.active``)."""
+    path (nothing cut yet). ``soil_set`` names a config soil set (default ``soil.active``);
+    ``phi_cos_sin``: (cos phi, sin phi) (N,) each, when the caller has them (the inverse kinematics)."""
     t, tip_xz, tip_vel, phi = _as_samples(t, tip_xz, tip_vel, phi)
     depth, _, volume, travel = _accumulate(cfg, tip_xz, None)
-    return _eq4(cfg, _soil_set(cfg, soil_set), t, tip_vel, phi, depth, volume, travel)
+    return _eq4(cfg, _soil_set(cfg, soil_set), t, tip_vel, phi, depth, volume, travel, phi_cos_sin)
 
 
 class SoilState:

@@ -56,7 +56,7 @@ PARAMS = (
     Param("flush_period_s", DEFAULTS["flush_period_s"], "Write the open chunk to disk at least this often "
           "(s): the most a SIGKILL loses.", range=(0.01, 60.0)),
     Param("status_period_s", DEFAULTS["status_period_s"], "Period of recorder_status updates and graph "
-          "polling for topics of unknown type (s).", range=(0.01, 60.0)),
+          "polling for topics of unknown type (s).", range=(0.001, 60.0)),
     Param("metadata_json", DEFAULTS["metadata_json"], "JSON object stored in the bag's custom_data (one "
           "entry per key; non-string values JSON-encoded), e.g. the run's profile, duration and condition."),
 )

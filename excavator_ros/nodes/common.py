@@ -16,8 +16,10 @@ and keep their last valid state.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import json
 import math
+import signal
 import sys
 import threading
 import time
@@ -418,6 +420,7 @@ def run_node(prog: str, description: str, params: Sequence[Param], factory: Call
         print(f"{prog}: error: argument {unknown[0]}: unrecognized (parameters go after --ros-args -p)",
               file=sys.stderr)
         return 2
+    faulthandler.register(signal.SIGUSR1, all_threads=True)     # a hung node's stacks, on request (graph.stop)
     rclpy.init(args=argv)
     node = None
     code = 0

@@ -125,9 +125,12 @@ class RunStream:
     as CDR bytes.
 
     Per topic, one template message (names, frame ids: :func:`_fixed_fields`) with sentinels in its number
-    slots gives the byte layout (:func:`excavator_ros.io.cdr.layout`); the rows of ``CHUNK_SAMPLES`` samples at a time are then written by numpy from the result's columns
-    (:func:`_columns`) and published as bytes, byte for byte what publishing the message objects would
-    send. Chunks are built as the stream reaches them, so a long run never holds all its bytes at once.
+    slots gives the byte layout (:func:`excavator_ros.io.cdr.layout`); the rows of ``CHUNK_SAMPLES``
+    samples at a time are then written by numpy from the result's columns (:func:`_columns`) into one
+    buffer per topic, allocated once per run, and each row is published as bytes. Chunks are written as
+    the stream reaches them, so a long run never holds all its bytes at once, and streaming allocates
+    nothing but the bytes of the message being sent (fresh large buffers per chunk fragmented the heap:
+    the simulator's RSS then crept up while it streamed).
     """
 
     def __init__(self, arm, result: pipeline.DigResult, start_time: float, clock_rate_hz: float = 0.0) -> None:
@@ -141,28 +144,34 @@ class RunStream:
         self._layouts = {topic: cdr.layout(TOPICS[topic].msgtype, fixed[topic],
                                            {path: np.shape(v)[1] if np.ndim(v) == 2 else 0 for path, v in cols.items()})
                          for topic, cols in self._columns.items()}
+        # one buffer per topic for the whole run, refilled chunk by chunk (no allocation while streaming)
+        self._rows = {topic: layout.blank(min(CHUNK_SAMPLES, self.size)) for topic, layout in self._layouts.items()}
         self._chunk_start = -1
-        self._chunk: list[tuple[str, cdr.SerializedStream]] = []
+        self._chunk: list[tuple[object, np.ndarray]] = []
 
-    def serialized(self, start: int, stop: int) -> list[tuple[str, cdr.SerializedStream]]:
-        """The CDR bytes of samples ``start:stop`` for every stream topic (SIMULATOR_STREAMS order)."""
+    def serialize(self, start: int, stop: int) -> dict[str, np.ndarray]:
+        """The CDR rows of samples ``start:stop`` (at most CHUNK_SAMPLES) for every stream topic, written into
+        the run's buffers: valid until the next call."""
         sec, nanosec = self._sec[start:stop], self._nanosec[start:stop]
-        return [(topic, cdr.SerializedStream(self._layouts[topic].rows(
-                    sec, nanosec, {path: values[start:stop] for path, values in self._columns[topic].items()})))
-                for topic in SIMULATOR_STREAMS]
+        out = {}
+        for topic, layout in self._layouts.items():
+            rows = self._rows[topic]
+            n = layout.fill(rows, sec, nanosec, {path: v[start:stop] for path, v in self._columns[topic].items()})
+            out[topic] = rows[:n]
+        return out
 
     def publish(self, i: int, publishers: dict) -> bool:
         """Publish sample ``i``: /clock first (if ``clock_mask[i]``), then every state topic
         (SIMULATOR_STREAMS order); True when /clock was published."""
         start = i - i % CHUNK_SAMPLES
         if start != self._chunk_start:
-            self._chunk = [(publishers[topic], rows) for topic, rows in
-                           self.serialized(start, min(start + CHUNK_SAMPLES, self.size))]
+            rows = self.serialize(start, min(start + CHUNK_SAMPLES, self.size))
+            self._chunk = [(publishers[topic], rows[topic]) for topic in SIMULATOR_STREAMS]
             self._chunk_start = start
         row = i - start
         clock = bool(self.clock_mask[i])
         for publisher, rows in self._chunk[0 if clock else 1:]:
-            publisher.publish(rows.message(row))
+            publisher.publish(rows[row].tobytes())
         return clock
 
 
