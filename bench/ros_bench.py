@@ -34,6 +34,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -73,7 +74,7 @@ class RosSettings:
 LONGEST_RUN_S = load_config().digging.max_duration_s
 FULL = RosSettings(repeats=3, dig_duration_s=7.5, rates_hz=(100.0, 1000.0), memory_sim_s=LONGEST_RUN_S,
                    memory_rate_hz=100.0, deadline_s=1800.0)
-QUICK = RosSettings(repeats=1, dig_duration_s=1.0, rates_hz=(100.0, 1000.0), memory_sim_s=20.0,
+QUICK = RosSettings(repeats=1, dig_duration_s=1.0, rates_hz=(100.0, 1000.0), memory_sim_s=60.0,
                     memory_rate_hz=100.0, deadline_s=600.0)
 SMOKE = RosSettings(repeats=1, dig_duration_s=0.5, rates_hz=(100.0, 1000.0), memory_sim_s=30.0,
                     memory_rate_hz=100.0, deadline_s=600.0)
@@ -203,7 +204,19 @@ class RssSampler:
 def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s: float, deadline_s: float,
               path_rate_hz: float = 0.0, sample_rss: bool = False, simulator_params: dict | None = None) -> GraphRun:
     """One dig through the node graph (excavator_ros.cli.graph.run_dig: recorder, simulator, ik_solver,
-    trajectory_generator) plus bench/probe.py, on a leased ROS domain; the figures of the run (module doc)."""
+    trajectory_generator) plus bench/probe.py, on a leased ROS domain; the figures of the run (module doc).
+    A failing run raises RuntimeError naming a copy of its logs (the work folder itself is removed)."""
+    try:
+        return _run_graph(workdir, rate_hz, real_time_factor, duration_s, deadline_s, path_rate_hz, sample_rss,
+                          simulator_params)
+    except (graph.GraphError, RuntimeError) as exc:
+        kept = Path(tempfile.mkdtemp(prefix="bench_failed_"))
+        shutil.copytree(workdir, kept, dirs_exist_ok=True, ignore=shutil.ignore_patterns("*.mcap", "*.db3"))
+        raise RuntimeError(f"{' '.join(str(exc).split())} (logs kept in {kept})") from None
+
+
+def _run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s: float, deadline_s: float,
+               path_rate_hz: float, sample_rss: bool, simulator_params: dict | None) -> GraphRun:
     bag, probe_json, ready = workdir / "bag", workdir / "probe.json", workdir / "probe.ready"
     matched = workdir / "probe.matched"
     rss = RssSampler()
@@ -348,12 +361,25 @@ def rss_growth_mb_per_sim_hour(run: GraphRun, warmup_fraction: float = 0.1) -> f
 MEMORY_PATH_RATE_HZ = 10.0   # path samples/s of the long memory dig (the simulator resamples to its state rate)
 
 
+#: The bounded in-flight window of the second memory run (simulator inflight_window, samples).
+MEMORY_INFLIGHT_WINDOW = 250
+
+
 def memory(settings: RosSettings) -> dict[str, object]:
-    """Simulator RSS growth over ``settings.memory_sim_s`` of sim time streamed as fast as possible."""
-    with tempfile.TemporaryDirectory(prefix="bench_memory_") as workdir:
-        run = run_graph(Path(workdir), settings.memory_rate_hz, 0.0, settings.memory_sim_s, settings.deadline_s,
-                        path_rate_hz=MEMORY_PATH_RATE_HZ, sample_rss=True)
-    rss_mb = [sample[1] / 1e6 for sample in run.rss]
-    return {"rss_growth_mb_per_sim_hour": rss_growth_mb_per_sim_hour(run), "rss_sim_s": run.sim_s,
-            "rss_extrapolated": run.sim_s < 3600.0, "rss_start_mb": rss_mb[0], "rss_end_mb": rss_mb[-1],
-            "rss_max_mb": max(rss_mb), "rss_samples": len(rss_mb), "rss_stream_wall_s": run.stream_wall_s}
+    """Simulator RSS growth over ``settings.memory_sim_s`` of sim time streamed as fast as possible: with the
+    defaults, and again with ``inflight_window`` MEMORY_INFLIGHT_WINDOW (``*_inflight_window`` keys)."""
+    figures: dict[str, object] = {}
+    for suffix, params in (("", None), ("_inflight_window", {"inflight_window": MEMORY_INFLIGHT_WINDOW})):
+        with tempfile.TemporaryDirectory(prefix="bench_memory_") as workdir:
+            run = run_graph(Path(workdir), settings.memory_rate_hz, 0.0, settings.memory_sim_s, settings.deadline_s,
+                            path_rate_hz=MEMORY_PATH_RATE_HZ, sample_rss=True, simulator_params=params)
+        rss_mb = [sample[1] / 1e6 for sample in run.rss]
+        figures.update({f"rss_growth_mb_per_sim_hour{suffix}": rss_growth_mb_per_sim_hour(run),
+                        f"rss_start_mb{suffix}": rss_mb[0], f"rss_end_mb{suffix}": rss_mb[-1],
+                        f"rss_max_mb{suffix}": max(rss_mb), f"rss_samples{suffix}": len(rss_mb),
+                        f"rss_stream_wall_s{suffix}": run.stream_wall_s,
+                        f"ros_rtf_memory_run{suffix}": run.sim_s / run.stream_wall_s})
+        figures["rss_sim_s"] = run.sim_s
+        figures["rss_extrapolated"] = run.sim_s < 3600.0
+    figures["rss_inflight_window"] = MEMORY_INFLIGHT_WINDOW
+    return figures

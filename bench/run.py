@@ -128,6 +128,11 @@ ROWS = (
      "bare_rclpy_first_message_latency_s", "first_state_latency_over_bare_rclpy", ""),
     *(_jitter_row(quantile, tag, label) for tag, label in RATES for quantile in JITTER_GOALS),
     ("simulator RSS growth, MB per sim-hour", "rss_growth_mb_per_sim_hour", "", None, None, "<= 5 MB"),
+    ("same, inflight_window 250", "rss_growth_mb_per_sim_hour_inflight_window", "", None, None, "<= 5 MB"),
+    ("ROS RTF, 1 kHz, /clock on every sample", "ros_rtf_1khz_clock_every_sample", "", None, None, ""),
+    ("messages/s into the bag (1 kHz)", "pipeline_msgs_per_s", "bare rclpy, message objects",
+     "bare_rclpy_objects_msgs_per_s_1khz", None, ""),
+    ("recorder lag behind run_status complete, s, 1 kHz", "recorder_lag_s_1khz", "", None, None, ""),
 )
 
 

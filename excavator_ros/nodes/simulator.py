@@ -36,7 +36,9 @@ the streaming thread sleeps until ``spin_wait_s`` before each sample's deadline 
 0.0 streams as fast as the subscribers take it. The messages of a run are serialized vectorised and
 published as CDR bytes (:class:`RunStream`). No sample is lost in either mode: all publishers are reliable + keep_all,
 so DDS keeps every sample until each reliable reader has it, and the writer blocks when its history is
-full (the recorder's bag count equals ``published``: test/ros). A bounded in-flight window on top is
+full (the recorder's bag count equals ``published``: test/ros); a publish that fails (rclpy RCLError, e.g.
+a full history blocked for longer than the writer's max_blocking_time) ends the run with run_status
+error. A bounded in-flight window on top is
 optional: with ``inflight_window`` N > 0, every N samples the simulator waits until every matched
 subscriber has acknowledged every state message (``wait_for_all_acked``, see ``_wait_acked``); it is off
 (0) by default (each wait lasts up to one writer heartbeat period: 3 s with Fast DDS defaults, ~10 ms with
@@ -359,7 +361,13 @@ class Simulator(Node):
                 break
             if not self.context.ok():
                 return
-            clock = stream.publish(i, self.streams)
+            try:
+                clock = stream.publish(i, self.streams)
+            except Exception as exc:       # rclpy RCLError: e.g. a full writer history blocked > max_blocking_time
+                self._update(state="error", error=f"sample {i}: publish failed ({' '.join(str(exc).split())}): "
+                             f"a reliable subscriber stopped acknowledging")
+                self.get_logger().error(self._status["error"])
+                return
             with self._lock:
                 self._published_samples += 1
                 self._published_clock += clock
@@ -379,6 +387,7 @@ class Simulator(Node):
         /clock is left out: every use_sim_time node reads it best effort (rclpy's TimeSource). Readers
         acknowledge in reply to the writer's periodic heartbeat, so each wait takes up to that period
         (Fast DDS default 3 s; 10 ms with config/fastdds_profiles.xml): hence ``inflight_window`` 0 (off).
+        The wait cannot overlap the stream: rclpy's ``wait_for_all_acked`` holds the GIL while it blocks.
         """
         timeout = Duration(seconds=self.p["ack_timeout_s"])
         for topic in ACKED_STREAMS:
