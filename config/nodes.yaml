@@ -43,4 +43,5 @@
     storage: "mcap"              # mcap | sqlite3
     flush_period_s: 0.5          # open chunk written to disk at least this often: the most a SIGKILL loses
     status_period_s: 0.2         # recorder_status updates / polling for topics of unknown type
+    stamp_clock: "node"          # bag time of unstamped messages: node (its clock) | recorded_clock (latest /clock recorded)
     metadata_json: ""            # JSON object stored in the bag's custom_data (profile, duration, condition)

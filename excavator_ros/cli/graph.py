@@ -351,7 +351,7 @@ def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", p
         stack.callback(nodes.stop)            # also when a wait below fails: the bag is closed
         probe.subscribe("run_status")
         probe.subscribe("recorder_status")
-        nodes.start("bag_recorder", {"bag_path": str(bag.absolute()), "use_sim_time": True,
+        nodes.start("bag_recorder", {"bag_path": str(bag.absolute()), "stamp_clock": "recorded_clock",
                                      "metadata_json": json.dumps(dict(metadata or {})), **(recorder_params or {})})
         nodes.start("simulator", sim)
         if condition == "mixed":

@@ -8,7 +8,10 @@ name in ``topics`` is subscribed as soon as it appears in the graph with its adv
 
 Bag time stamps are sim time and deterministic: for a message whose CDR starts with a time stamp (every
 ``std_msgs/Header`` message and ``rosgraph_msgs/Clock``) the stamp is read from the bytes; other messages
-(std_msgs/String) get the node's clock (``use_sim_time`` = the simulator's /clock). Topic names in the bag
+(std_msgs/String) get, with ``stamp_clock`` ``node`` (default), the node's clock (``use_sim_time`` = the
+simulator's /clock, through rclpy's TimeSource), or with ``recorded_clock`` the time of the latest
+``/clock`` message this recorder wrote (0 before the first): the same sim time without a second /clock
+subscription and its callback per clock tick (the launcher uses it). Topic names in the bag
 are the resolved names (``/joint_states``, or ``/ex1/joint_states`` in namespace ``/ex1``).
 
 Crash survival: the open MCAP chunk is written out every ``flush_period_s`` (sqlite3: committed), so a
@@ -57,6 +60,8 @@ PARAMS = (
           "(s): the most a SIGKILL loses.", range=(0.01, 60.0)),
     Param("status_period_s", DEFAULTS["status_period_s"], "Period of recorder_status updates and graph "
           "polling for topics of unknown type (s).", range=(0.001, 60.0)),
+    Param("stamp_clock", DEFAULTS["stamp_clock"], "Bag time of messages without a leading stamp: node (the "
+          "node's clock) or recorded_clock (the latest /clock recorded).", choices=("node", "recorded_clock")),
     Param("metadata_json", DEFAULTS["metadata_json"], "JSON object stored in the bag's custom_data (one "
           "entry per key; non-string values JSON-encoded), e.g. the run's profile, duration and condition."),
 )
@@ -88,6 +93,9 @@ class BagRecorder(Node):
             raise SetupError(f"parameter bag_path: {exc}") from None
         self.bag_path = bag_path
         self._known = {self.resolve_topic_name(name): spec for name, spec in TOPICS.items()}
+        self._recorded_clock = p["stamp_clock"] == "recorded_clock"
+        self._clock_topic = self.resolve_topic_name("/clock")
+        self._latest_clock_ns = 0
         self._pending = []      # resolved names of topics whose type is not known yet
         self._recorders = {}    # resolved name -> raw subscription
         for name in dict.fromkeys(p["topics"]):
@@ -111,8 +119,19 @@ class BagRecorder(Node):
         write = self.writer.write
         clock = self.get_clock()
 
-        def on_message(data: bytes) -> None:
-            write(resolved, cdr_leading_time_ns(data) if stamped else clock.now().nanoseconds, data)
+        if resolved == self._clock_topic:
+            def on_message(data: bytes) -> None:
+                self._latest_clock_ns = stamp = cdr_leading_time_ns(data)
+                write(resolved, stamp, data)
+        elif stamped:
+            def on_message(data: bytes) -> None:
+                write(resolved, cdr_leading_time_ns(data), data)
+        elif self._recorded_clock:
+            def on_message(data: bytes) -> None:
+                write(resolved, self._latest_clock_ns, data)
+        else:
+            def on_message(data: bytes) -> None:
+                write(resolved, clock.now().nanoseconds, data)
 
         self._recorders[resolved] = self.create_subscription(spec.msg_class, resolved, on_message, spec.qos,
                                                              raw=True)

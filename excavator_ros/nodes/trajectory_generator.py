@@ -8,6 +8,10 @@ The path is a paper path of section 3.1 (``profile`` deep | medium | shallow, ``
 Message: nav_msgs/Path in ``base_link``, one PoseStamped per sample; pose stamp = time from the start of
 the path (s), position ``(x, 0, z)`` (m), orientation = the bucket angle phi as a rotation about
 (0, -1, 0) (docs/architecture.md). QoS reliable + transient_local, depth 1: late joiners get it.
+``header.stamp`` = the node's clock when it publishes (sim time with ``use_sim_time``). That one reading
+is all the node needs a clock for, so right after it the node sets its own ``use_sim_time`` to false:
+rclpy then drops the /clock subscription, which would cost a callback per sim clock tick while the node
+only serves its latched path.
 Unset parameters (``""`` / ``0.0``) take the config's digging.standard_profile, standard_duration_s and
 sample_rate_hz. A duration longer than the config's digging.max_duration_s (or more samples than
 digging.max_samples) is refused by the model (trajectories), a bad parameter or path file likewise: one
@@ -19,6 +23,7 @@ import math
 
 from nav_msgs.msg import Path
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from excavator_ros.model import pipeline
 from excavator_ros.model.trajectories import PROFILES
@@ -64,6 +69,10 @@ class TrajectoryGenerator(Node):
             raise SetupError(f"parameter {name}: {' '.join(str(exc).split())}") from None
         self._publisher = self.create_publisher(Path, "bucket_tip_path", TOPICS["bucket_tip_path"].qos)
         self._publisher.publish(path_message(tip_path, self.get_clock().now().to_msg()))
+        if self.get_parameter("use_sim_time").value:
+            # The one clock reading this node needs is done: stop following /clock (rclpy's TimeSource
+            # would run a callback per sim clock tick for nothing while the latched path is served).
+            self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, False)])
         self.get_logger().info(f"published {tip_path.name} path: {tip_path.t.size} poses over "
                                f"{tip_path.duration:.3f} s on {self._publisher.topic_name}")
 
