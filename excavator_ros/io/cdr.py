@@ -1,4 +1,4 @@
-"""Vectorised CDR serialisation of a run's messages, without rclpy (docs/architecture.md, "Streaming").
+"""Vectorised CDR serialisation of a run's messages, without rclpy (docs/topics.md, simulator).
 
 Every message a run streams on one topic has the same layout: the names, frame ids and sequence lengths
 are fixed for the run, only the stamp and the float64 numbers change. So the CDR bytes of all N samples
