@@ -205,17 +205,10 @@ def mixed(arm, t, c, cd, cdd, load: Load | None = None, backend: str = "vectoriz
 
 
 @dataclass(frozen=True)
-class MixedDynamics:
+class MixedDynamics(JointMotion):
     """The mixed condition up to its dynamics (:func:`mixed_dynamics`): the motion, the loads, the tip (N, 2)
     and the inverse dynamics (torques, cylinder forces, pins)."""
 
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    c: np.ndarray
-    cd: np.ndarray
-    cdd: np.ndarray
     tip_force: np.ndarray
     payload_mass: np.ndarray
     tip_xz: np.ndarray
