@@ -131,8 +131,7 @@ class RunStream:
     samples at a time are then written by numpy from the result's columns (:func:`_columns`) into one
     buffer per topic, allocated once per run, and each row is published as bytes. Chunks are written as
     the stream reaches them, so a long run never holds all its bytes at once, and streaming allocates
-    nothing but the bytes of the message being sent (fresh large buffers per chunk fragmented the heap:
-    the simulator's RSS then crept up while it streamed).
+    nothing but the bytes of the message being sent.
     """
 
     def __init__(self, arm, result: pipeline.DigResult, start_time: float, clock_rate_hz: float = 0.0) -> None:
