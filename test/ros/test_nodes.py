@@ -166,6 +166,13 @@ def _bad_trajectories(arm, good) -> list[tuple[object, str]]:
     return cases
 
 
+def _wait_delivered(graph, streams: dict, published: dict) -> None:
+    """Wait until the probe holds as many messages per stream as run_status says were published: run_status
+    is another topic, so it can arrive before the last samples (a reliable writer repairs a sample lost by
+    the transport after its next heartbeat). The tests then assert the counts are exactly equal."""
+    wait_for(graph, lambda: all(len(streams[t]) >= published[t] for t in streams), "every published sample")
+
+
 def test_simulator_streams_the_mixed_condition(graph, probe_factory, arm):
     rate = 50.0
     graph.start("simulator", {"state_rate_hz": rate, "real_time_factor": 0.0, "wait_for_subscribers": 1})
@@ -180,6 +187,7 @@ def test_simulator_streams_the_mixed_condition(graph, probe_factory, arm):
     done = wait_for(graph, lambda: (s := probe.status("run_status")) and s["state"] == "complete" and s, "run 1")
     n = motion.t.size
     assert done["run"] == 1 and done["samples"] == n
+    _wait_delivered(graph, streams, done["published"])        # run_status may overtake the last samples
     for topic, messages in streams.items():
         assert len(messages) == done["published"][topic] == n, topic
     expected = pipeline.mixed_from_cylinders(arm, motion.t, motion.c, motion.cd, motion.cdd)
@@ -242,6 +250,7 @@ def test_simulator_streams_the_mixed_condition(graph, probe_factory, arm):
     second = wait_for(graph, lambda: (s := probe.status("run_status"))["run"] == 2 and s["state"] == "complete"
                       and s, "run 2")
     assert "error" not in second
+    _wait_delivered(graph, streams, second["published"])
     clock = np.array([common.seconds(m.clock) for m in streams["/clock"]])
     assert clock.size == 2 * n
     np.testing.assert_allclose(clock[n:] - clock[n - 1], motion.t + 1.0 / rate, atol=1e-9)  # sim time goes on
@@ -263,6 +272,7 @@ def test_simulator_clock_rate_thins_clock_only(graph, probe_factory, arm):
     done = wait_for(graph, lambda: (s := probe.status("run_status")) and s["state"] == "complete" and s, "run")
     mask = common.clock_samples(motion.t, clock_rate)
     assert 0 < mask.sum() < motion.t.size
+    _wait_delivered(graph, streams, done["published"])
     assert len(streams["/clock"]) == done["published"]["/clock"] == mask.sum()
     clock = np.array([common.seconds(m.clock) for m in streams["/clock"]])
     np.testing.assert_allclose(clock, motion.t[mask], atol=1e-9)
@@ -286,6 +296,7 @@ def test_simulator_force_condition_follows_the_model(graph, probe, arm):
     status = wait_for(graph, lambda: (s := probe.status("run_status")) and s["state"] in ("complete", "error") and s,
                       "force run")
     assert status["state"] == "complete", status
+    _wait_delivered(graph, streams, status["published"])
     # the model's own force condition, same step (dt = the output interval): identical integration
     forced = conditions.force(arm, reference.t, reference.cylinder_force, reference.q[0], reference.qd[0],
                               conditions.SoilCoupledLoad(arm), dt=1.0 / rate)
