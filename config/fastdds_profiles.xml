@@ -3,16 +3,41 @@
   Fast DDS profile of the excavator_ros node graph (set as FASTDDS_DEFAULT_PROFILES_FILE by
   excavator_ros.cli.graph.ProcessGraph for every node it starts).
 
-  Reliable writers announce what they hold with a periodic heartbeat; readers acknowledge only in reply
-  to one. The Fast DDS default period is 3 s, so a keep_all writer's history (and any
+  Heartbeat: reliable writers announce what they hold with a periodic heartbeat; readers acknowledge only
+  in reply to one. The Fast DDS default period is 3 s, so a keep_all writer's history (and any
   wait_for_all_acked, the simulator's optional inflight_window) waits up to 3 s for acknowledgements.
-  A 10 ms period bounds that wait to about 10 ms. Only this timing is set here: every QoS policy
-  (reliability, durability, history) still comes from the nodes (rmw_fastrtps ignores XML QoS unless
-  RMW_FASTRTPS_USE_QOS_FROM_XML=1).
+  A 10 ms period bounds that wait to about 10 ms.
+
+  Writer history: a keep_all writer keeps every sample until each reliable reader has acknowledged it.
+  With Fast DDS's default limit (5000 samples per writer) a simulator streaming faster than the bag
+  recorder takes its messages filled each of its writers' histories up to that limit: tens of MB that
+  showed as RSS growth while it streamed (docs/benchmarks.md, Memory). 512 samples per writer bound that
+  at about 3 MB for all state topics; a writer whose history is full blocks in publish (max_blocking_time
+  60 s, instead of failing after the default 100 ms) until the readers acknowledge: back-pressure, never a
+  lost sample. Readers keep the Fast DDS defaults.
+
+  Every ROS-mapped QoS policy (reliability kind, durability, history kind and depth) still comes from the
+  nodes: rmw_fastrtps applies them over this default profile.
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
     <data_writer profile_name="excavator_ros_writer" is_default_profile="true">
+      <topic>
+        <resourceLimitsQos>
+          <max_samples>512</max_samples>
+          <max_instances>1</max_instances>
+          <max_samples_per_instance>512</max_samples_per_instance>
+          <allocated_samples>32</allocated_samples>
+        </resourceLimitsQos>
+      </topic>
+      <qos>
+        <reliability>
+          <max_blocking_time>
+            <sec>60</sec>
+            <nanosec>0</nanosec>
+          </max_blocking_time>
+        </reliability>
+      </qos>
       <times>
         <heartbeat_period>
           <sec>0</sec>
