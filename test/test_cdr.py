@@ -95,14 +95,14 @@ def test_bad_layouts_and_columns_are_refused() -> None:
     data = bytes(TYPESTORE.serialize_cdr(cdr.default_message("geometry_msgs/msg/WrenchStamped"),
                                          "geometry_msgs/msg/WrenchStamped"))
     with pytest.raises(cdr.CdrLayoutError, match="found no time"):
-        cdr.RowLayout.from_template(data, True, {"wrench.force.x": cdr.sentinels(1)})
+        cdr.RowLayout.from_template(data, {"wrench.force.x": cdr.sentinels(1)})
     twice = cdr.default_message("geometry_msgs/msg/WrenchStamped")
     twice.wrench.force.x = twice.wrench.force.y = float(cdr.sentinels(1)[0])
     data = bytes(TYPESTORE.serialize_cdr(twice, "geometry_msgs/msg/WrenchStamped"))
     with pytest.raises(cdr.CdrLayoutError, match="more than one time"):
-        cdr.RowLayout.from_template(data, True, {"wrench.force.x": cdr.sentinels(1)})
+        cdr.RowLayout.from_template(data, {"wrench.force.x": cdr.sentinels(1)})
     with pytest.raises(cdr.CdrLayoutError, match="not little-endian"):
-        cdr.RowLayout.from_template(b"\x00\x00\x00\x00" + data[4:], True, {})
+        cdr.RowLayout.from_template(b"\x00\x00\x00\x00" + data[4:], {})
 
 
 def test_sentinels_are_distinct_and_nonzero_bytes() -> None:

@@ -72,7 +72,7 @@ def layout(msgtype: str, fixed: dict[str, object], slots: dict[str, int]) -> Row
         mark = np.array([next(marks) for _ in range(max(width, 1))])
         _set(msg, path, mark if width else float(mark[0]))
         slot_sentinels[path] = mark
-    return RowLayout.from_template(bytes(TYPESTORE.serialize_cdr(msg, msgtype)), True, slot_sentinels)
+    return RowLayout.from_template(bytes(TYPESTORE.serialize_cdr(msg, msgtype)), slot_sentinels)
 
 
 def _set(msg: object, path: str, value: object) -> None:
@@ -93,14 +93,13 @@ def sentinels(count: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RowLayout:
-    """Where the stamp and each number slot of one message type (with fixed names and lengths) lie.
+    """Where the number slots of one message type (fixed names and lengths, a leading stamp) lie.
 
     ``slots`` maps a slot name to the byte offsets of its values (one offset per column of that slot:
     1 for a scalar field, k for a k-element sequence).
     """
 
     template: bytes
-    stamped: bool
     slots: dict[str, tuple[int, ...]]
 
     @property
@@ -108,7 +107,7 @@ class RowLayout:
         return len(self.template)
 
     @classmethod
-    def from_template(cls, data: bytes, stamped: bool, slot_sentinels: dict[str, np.ndarray]) -> RowLayout:
+    def from_template(cls, data: bytes, slot_sentinels: dict[str, np.ndarray]) -> RowLayout:
         """The layout of ``data``, a serialized message whose slot ``name`` holds ``slot_sentinels[name]``
         (one sentinel per value, all distinct)."""
         if len(data) < STAMP_OFFSET or data[1] not in _LITTLE_ENDIAN_IDS:
@@ -126,14 +125,14 @@ class RowLayout:
                     raise CdrLayoutError(f"slot {name}: value at byte {at} is not 8-byte aligned")
                 offsets.append(at)
             slots[name] = tuple(offsets)
-        return cls(bytes(data), stamped, slots)
+        return cls(bytes(data), slots)
 
     def blank(self, count: int) -> np.ndarray:
         """(count, size) uint8 rows holding the template: a buffer for :meth:`fill` (the fixed bytes of
         the template are never written again, so the buffer is reused chunk after chunk)."""
         return np.tile(np.frombuffer(self.template, dtype=np.uint8), (count, 1))
 
-    def rows(self, sec: np.ndarray | None, nanosec: np.ndarray | None,
+    def rows(self, sec: np.ndarray, nanosec: np.ndarray,
              columns: dict[str, np.ndarray]) -> np.ndarray:
         """(N, size) uint8: the template with row ``i`` stamped ``(sec[i], nanosec[i])`` and slot ``name``
         filled from ``columns[name]`` ((N,) or (N, k) float64, k = the slot's number of values)."""
@@ -142,7 +141,7 @@ class RowLayout:
         self.fill(out, sec, nanosec, columns)
         return out
 
-    def fill(self, out: np.ndarray, sec: np.ndarray | None, nanosec: np.ndarray | None,
+    def fill(self, out: np.ndarray, sec: np.ndarray, nanosec: np.ndarray,
              columns: dict[str, np.ndarray]) -> int:
         """Write stamps and slots of N samples into the first N rows of ``out`` (from :meth:`blank`), in
         place; returns N. See :meth:`rows`."""
@@ -152,10 +151,9 @@ class RowLayout:
         n = len(next(iter(columns.values()))) if columns else len(sec)
         if out.shape[0] < n or out.shape[1] != self.size:
             raise CdrLayoutError(f"buffer of shape {out.shape} cannot take {n} rows of {self.size} bytes")
-        if self.stamped:
-            stamp = out[:n, STAMP_OFFSET:STAMP_OFFSET + 8].view("<u4")          # (n, 2): sec, nanosec
-            stamp[:, 0] = np.asarray(sec, dtype=np.int64).astype("<i4").view("<u4")
-            stamp[:, 1] = nanosec
+        stamp = out[:n, STAMP_OFFSET:STAMP_OFFSET + 8].view("<u4")              # (n, 2): sec, nanosec
+        stamp[:, 0] = np.asarray(sec, dtype=np.int64).astype("<i4").view("<u4")
+        stamp[:, 1] = nanosec
         for name, offsets in self.slots.items():
             values = np.asarray(columns[name], dtype="<f8").reshape(n, -1)
             if values.shape[1] != len(offsets):
