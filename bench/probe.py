@@ -40,7 +40,7 @@ MATCH_POLL_S = 0.01
 class Probe(Node):
     """Receipt times of joint_states and the run_status sequence."""
 
-    def __init__(self, executor: object, matched: Path | None = None) -> None:
+    def __init__(self, executor: object, matched: Path | None = None, every_state: bool = True) -> None:
         super().__init__("bench_probe")
         self.state_wall_s: list[float] = []
         self.state_monotonic_s: list[float] = []
@@ -53,6 +53,7 @@ class Probe(Node):
                                                 TOPICS["joint_states"].qos, raw=True)
         self.create_subscription(String, "run_status", self._on_status, TOPICS["run_status"].qos)
         self.create_subscription(String, "recorder_status", self._on_recorder, TOPICS["recorder_status"].qos)
+        self._every_state = every_state
         self._matched = matched
         self._match_timer = self.create_timer(MATCH_POLL_S, self._check_matched) if matched else None
 
@@ -67,6 +68,11 @@ class Probe(Node):
         self.state_monotonic_s.append(time.monotonic())
         if not self.state_wall_s:
             self.state_wall_s.append(time.time())
+            if not self._every_state:
+                # Throughput runs need only the first receipt: leaving the graph then means the probe
+                # neither competes with the graph for the two cores nor is a second joint_states reader
+                # the simulator has to send to (a user's run has neither).
+                self.destroy_subscription(self._states)
 
     def _on_status(self, msg: String) -> None:
         status = {"wall_s": time.time(), "monotonic_s": time.monotonic()}
@@ -108,10 +114,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--ready", type=Path, required=True, help="file created once subscribed")
     parser.add_argument("--matched", type=Path, help="file created once joint_states has a matched publisher")
     parser.add_argument("--deadline-s", type=float, default=600.0, help="give up waiting after this")
+    parser.add_argument("--first-state-only", action="store_true",
+                        help="unsubscribe joint_states after the first message (throughput runs)")
     args, ros_args = parser.parse_known_args(argv)
     rclpy.init(args=ros_args)
     executor = EventsExecutor()
-    node = Probe(executor, args.matched)
+    node = Probe(executor, args.matched, every_state=not args.first_state_only)
     executor.add_node(node)
     args.ready.touch()
     try:

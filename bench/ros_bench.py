@@ -202,13 +202,14 @@ class RssSampler:
 
 
 def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s: float, deadline_s: float,
-              path_rate_hz: float = 0.0, sample_rss: bool = False, simulator_params: dict | None = None) -> GraphRun:
+              path_rate_hz: float = 0.0, sample_rss: bool = False, simulator_params: dict | None = None,
+              every_state: bool = False) -> GraphRun:
     """One dig through the node graph (excavator_ros.cli.graph.run_dig: recorder, simulator, ik_solver,
     trajectory_generator) plus bench/probe.py, on a leased ROS domain; the figures of the run (module doc).
     A failing run raises RuntimeError naming a copy of its logs (the work folder itself is removed)."""
     try:
         return _run_graph(workdir, rate_hz, real_time_factor, duration_s, deadline_s, path_rate_hz, sample_rss,
-                          simulator_params)
+                          simulator_params, every_state)
     except (graph.GraphError, RuntimeError) as exc:
         kept = Path(tempfile.mkdtemp(prefix="bench_failed_"))
         shutil.copytree(workdir, kept, dirs_exist_ok=True, ignore=shutil.ignore_patterns("*.mcap", "*.db3"))
@@ -216,7 +217,8 @@ def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s
 
 
 def _run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s: float, deadline_s: float,
-               path_rate_hz: float, sample_rss: bool, simulator_params: dict | None) -> GraphRun:
+               path_rate_hz: float, sample_rss: bool, simulator_params: dict | None,
+               every_state: bool) -> GraphRun:
     bag, probe_json, ready = workdir / "bag", workdir / "probe.json", workdir / "probe.ready"
     matched = workdir / "probe.matched"
     rss = RssSampler()
@@ -237,7 +239,9 @@ def _run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_
 
     with graph.ProcessGraph(workdir / "logs") as nodes:
         timing = bench_process("probe", ["--out", str(probe_json), "--ready", str(ready), "--matched", str(matched),
-                                         "--deadline-s", repr(deadline_s)], nodes.env, workdir / "probe.log")
+                                         "--deadline-s", repr(deadline_s),
+                                         *([] if every_state else ["--first-state-only"])],
+                               nodes.env, workdir / "probe.log")
         try:
             nodes.wait_until(lambda: ready.exists() or timing.poll() is not None, deadline_s, "the bench probe")
             launched = time.time()
@@ -331,7 +335,8 @@ def realtime(settings: RosSettings) -> dict[str, object]:
         ours, peers = [], []
         for _ in range(settings.repeats):
             with tempfile.TemporaryDirectory(prefix="bench_graph_") as workdir:
-                run = run_graph(Path(workdir), rate_hz, 1.0, settings.dig_duration_s, settings.deadline_s)
+                run = run_graph(Path(workdir), rate_hz, 1.0, settings.dig_duration_s, settings.deadline_s,
+                                every_state=True)
             ours.append(jitter_ms(run.state_monotonic_s, rate_hz))
             with tempfile.TemporaryDirectory(prefix="bench_peer_") as workdir, \
                     graph.ProcessGraph(Path(workdir) / "logs") as domain:

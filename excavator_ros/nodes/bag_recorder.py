@@ -14,6 +14,14 @@ simulator's /clock, through rclpy's TimeSource), or with ``recorded_clock`` the 
 subscription and its callback per clock tick (the launcher uses it). Topic names in the bag
 are the resolved names (``/joint_states``, or ``/ex1/joint_states`` in namespace ``/ex1``).
 
+Throughput: the executor dispatches one callback per message event, and Fast DDS finds each new sample
+by a linear search of the reader's history (``History::get_change``), so a recorder that trails the
+simulator slows down as its readers' queues grow. Each callback therefore also takes, through the
+subscription's handle, up to ``DRAIN_MAX`` more messages already waiting on its topic (the events of
+those then find nothing and cost no Python call). Measured on the 1 kHz dig (docs/benchmarks.md): CPU
+per recorded message down from about 18 to 13 us, RTF up by about 15 %. Per topic, messages keep their
+order.
+
 Crash survival: the open MCAP chunk is written out every ``flush_period_s`` (sqlite3: committed), so a
 SIGKILL loses at most that much; ``excavator bag-repair DIR`` (:func:`excavator_ros.io.bags.repair`) then
 rebuilds the summary and metadata.yaml. An existing bag path is refused (error logged, exit code 1).
@@ -50,6 +58,8 @@ from excavator_ros.nodes.common import (
 )
 
 NODE_NAME = "bag_recorder"
+#: Most messages one subscription callback takes beyond its own (see :meth:`BagRecorder._record`).
+DRAIN_MAX = 256
 DEFAULTS = node_defaults(NODE_NAME)
 PARAMS = (
     Param("bag_path", DEFAULTS["bag_path"], "Bag folder to create (must not exist). Empty: "
@@ -115,26 +125,38 @@ class BagRecorder(Node):
 
     def _record(self, resolved: str, spec: TopicSpec) -> None:
         self.writer.add_topic(resolved, spec.msgtype, [spec.bag_qos])
-        stamped = leads_with_time(spec.msgtype)
         write = self.writer.write
         clock = self.get_clock()
 
         if resolved == self._clock_topic:
-            def on_message(data: bytes) -> None:
+            def stamp_of(data: bytes) -> int:
                 self._latest_clock_ns = stamp = cdr_leading_time_ns(data)
-                write(resolved, stamp, data)
-        elif stamped:
-            def on_message(data: bytes) -> None:
-                write(resolved, cdr_leading_time_ns(data), data)
+                return stamp
+        elif leads_with_time(spec.msgtype):
+            stamp_of = cdr_leading_time_ns
         elif self._recorded_clock:
-            def on_message(data: bytes) -> None:
-                write(resolved, self._latest_clock_ns, data)
+            def stamp_of(_data: bytes) -> int:
+                return self._latest_clock_ns
         else:
-            def on_message(data: bytes) -> None:
-                write(resolved, clock.now().nanoseconds, data)
+            def stamp_of(_data: bytes) -> int:
+                return clock.now().nanoseconds
 
-        self._recorders[resolved] = self.create_subscription(spec.msg_class, resolved, on_message, spec.qos,
-                                                             raw=True)
+        subscription = None
+        msg_class = spec.msg_class
+
+        def on_message(data: bytes) -> None:
+            write(resolved, stamp_of(data), data)
+            # Drain what else this reader holds now (at most DRAIN_MAX): one executor dispatch then
+            # takes a batch, and the reader's history stays short (module doc, "Throughput").
+            take = subscription.handle.take_message
+            for _ in range(DRAIN_MAX):
+                taken = take(msg_class, True)
+                if taken is None:
+                    return
+                write(resolved, stamp_of(taken[0]), taken[0])
+
+        subscription = self.create_subscription(msg_class, resolved, on_message, spec.qos, raw=True)
+        self._recorders[resolved] = subscription
 
     def _tick(self) -> None:
         if self._pending:

@@ -10,7 +10,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from conftest import DEADLINE_S, wait_for
 
 from excavator_ros.cli.graph import GraphError, run_dig, stream_topics_resolved
-from excavator_ros.io import bags
+from excavator_ros.io import bags, topics
 from excavator_ros.model import conditions, kinematics, trajectories
 from excavator_ros.nodes import common
 from excavator_ros.nodes.common import SIMULATOR_STREAMS
@@ -20,22 +20,30 @@ DURATION_S = 2.0
 STATE_RATE_HZ = 100.0
 
 
-@pytest.mark.parametrize("namespace, real_time_factor", [("", 0.0), ("/ex1", 1.0)])
-def test_dig_through_the_graph_records_every_published_message(tmp_path, arm, namespace, real_time_factor):
+@pytest.mark.parametrize("namespace, real_time_factor, state_rate_hz", [("", 0.0, 1000.0), ("/ex1", 1.0, 100.0)])
+def test_dig_through_the_graph_records_every_published_message(tmp_path, arm, namespace, real_time_factor,
+                                                               state_rate_hz):
+    """As fast as possible at 1 kHz (the recorder drains batches from its readers) and in real time."""
     metadata = {"profile": "medium", "duration": DURATION_S, "condition": "mixed"}
     run = run_dig(tmp_path / "bag", tmp_path / "logs", profile="medium", duration_s=DURATION_S,
-                  state_rate_hz=STATE_RATE_HZ, real_time_factor=real_time_factor, metadata=metadata,
+                  state_rate_hz=state_rate_hz, real_time_factor=real_time_factor, metadata=metadata,
                   namespace=namespace, timeout_s=DEADLINE_S)
     assert run.run_status["state"] == "complete"
     assert set(run.exit_codes.values()) == {0}
     info = bags.bag_info(run.bag)
     resolved = dict(zip(SIMULATOR_STREAMS, stream_topics_resolved(namespace or "/")))
-    samples = trajectories.sample_count(DURATION_S, STATE_RATE_HZ)
+    samples = trajectories.sample_count(DURATION_S, state_rate_hz)
+    grid = np.linspace(0.0, DURATION_S, samples)
+    sent = {topic: grid for topic in resolved}
+    sent["/clock"] = grid[topics.clock_samples(grid, common.node_defaults("simulator")["clock_rate_hz"])]
     for topic, count in run.run_status["published"].items():
-        assert count == samples and info.counts[resolved[topic]] == count, topic    # nothing lost
+        assert count == sent[topic].size and info.counts[resolved[topic]] == count, topic    # nothing lost
     assert {k: json.loads(v) if k == "duration" else v for k, v in info.custom_data.items()} == metadata
     prefix = namespace.rstrip("/")
-    messages = bags.read_messages(run.bag, [f"{prefix}/joint_states", f"{prefix}/bucket_tip_path", "/clock"])
+    messages = bags.read_messages(run.bag, [*resolved.values(), f"{prefix}/bucket_tip_path", "/clock"])
+    for topic, name in resolved.items():     # every stream: each sample once, in order, at its sim time
+        np.testing.assert_allclose([ts for ts, _ in messages[name]], np.round(sent[topic] * 1e9), atol=1.0,
+                                   err_msg=name)
     commanded = trajectories.paper_path(arm.cfg, "medium", DURATION_S)
     (_, path_msg), = messages[f"{prefix}/bucket_tip_path"]
     np.testing.assert_allclose([[p.pose.position.x, p.pose.position.z] for p in path_msg.poses], commanded.xz,
