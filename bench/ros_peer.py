@@ -61,6 +61,8 @@ from excavator_ros.nodes.common import (
 #: The simulator's pacing and /clock rate (config/nodes.yaml), so the peer paces and clocks the same way.
 SPIN_WAIT_S = node_defaults("simulator")["spin_wait_s"]
 CLOCK_RATE_HZ = node_defaults("simulator")["clock_rate_hz"]
+#: Longest wait of the subscriber for the publisher to leave the graph before its own teardown (s).
+PUBLISHER_EXIT_WAIT_S = 30.0
 
 # JointState channel names per topic; every other stream carries no names.
 JOINT_STATE_NAMES: dict[str, tuple[str, ...]] = {
@@ -213,9 +215,16 @@ def run_subscriber(args: argparse.Namespace) -> dict:
     executor.add_node(node)
     try:
         executor.spin_until_future_complete(node.done, timeout_sec=args.deadline_s)
-        return {"received": node.received, "first_wall_s": node.first_wall_s,
-                "last_wall_s": node.last_wall_s, "state_monotonic_s": node.state_monotonic_s,
-                "complete": node.done.done()}
+        result = {"received": node.received, "first_wall_s": node.first_wall_s,
+                  "last_wall_s": node.last_wall_s, "state_monotonic_s": node.state_monotonic_s,
+                  "complete": node.done.done()}
+        args.out.write_text(json.dumps(result))
+        # Leave only after the publisher has: Fast DDS 3.2 can deadlock when a participant is destroyed
+        # while it handles the removal of a remote one (excavator_ros.cli.graph.ProcessGraph.stop).
+        end = time.monotonic() + PUBLISHER_EXIT_WAIT_S
+        while any(node.count_publishers(topic) for topic in STREAMED_TOPICS) and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+        return result
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -11,7 +11,8 @@ Used by ``excavator dig`` / ``study`` and by the process-level tests (test/ros/)
     ``python -m excavator_ros.nodes.<executable> --ros-args --params-file <file> [-r __ns:=...]`` with its
     stdout/stderr in ``<log_dir>/<name>.log``, waits for conditions with deadlines while watching for a
     child that died (:class:`GraphError` naming the node, its exit code and the last line of its log), and
-    stops the graph with SIGINT, then SIGKILL after a timeout, returning every exit code.
+    stops the graph node by node (last started first) with SIGINT, then SIGKILL after a timeout,
+    returning every exit code.
 
 :class:`Probe`
     an rclpy node of the launching process on the graph's domain (own context, no signal handlers, spun by
@@ -53,6 +54,10 @@ DISCOVERY_RANGE = "LOCALHOST"
 DOMAIN_IDS = range(1, 102)
 LOCK_DIR_NAME = "excavator_ros_domains"
 POLL_S = 0.05
+#: Pause between one node's exit and the next node's SIGINT in :meth:`ProcessGraph.stop` (s).
+STOP_SETTLE_S = 0.05
+#: Longest wait of a Probe for stopped nodes to leave its view of the graph before it closes (s).
+DEPARTURE_WAIT_S = 5.0
 NODE_EXECUTABLES = ("simulator", "trajectory_generator", "ik_solver", "bag_recorder")
 FASTDDS_PROFILES_ENV = "FASTDDS_DEFAULT_PROFILES_FILE"
 FASTDDS_PROFILES_FILE = "fastdds_profiles.xml"
@@ -158,8 +163,11 @@ class ProcessGraph:
         params_file.write_text(yaml.safe_dump({f"/**/{name}": {"ros__parameters": dict(params or {})}}))
         log_path = self.log_dir / f"{name}.log"
         with log_path.open("wb") as log:
+            # own process group: a terminal's Ctrl-C reaches the launcher only, which then stops the
+            # nodes in order (stop); all at once they can deadlock in Fast DDS
             popen = subprocess.Popen(self.command(executable, name, params_file, ros_args), env=self.env,
-                                     stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+                                     stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     process_group=0)
         node = NodeProcess(name, executable, popen, log_path)
         self.nodes[name] = node
         return node
@@ -186,20 +194,27 @@ class ProcessGraph:
             time.sleep(POLL_S)
 
     def stop(self, timeout_s: float = 15.0) -> dict[str, int]:
-        """SIGINT every running node, SIGKILL those still running after ``timeout_s`` (after SIGUSR1, which
-        makes a node write the stack of each of its threads to its log: where it hung); exit codes by name."""
-        running = [n for n in self.nodes.values() if n.popen.poll() is None]
-        for node in running:
+        """Stop the running nodes one at a time, last started first: SIGINT, wait for the exit (SIGKILL
+        after ``timeout_s``, after SIGUSR1, which makes a node write the stack of each of its threads to
+        its log: where it hung), then STOP_SETTLE_S before the next; exit codes by name.
+
+        One at a time because Fast DDS 3.2 can deadlock when a participant is destroyed while it
+        processes the removal of a remote one (seen here: the destroying thread spins in
+        ``DomainParticipant::set_listener`` while the discovery thread waits in
+        ``on_writer_discovery`` for a mutex; docs/topics.md, "Stopping"). Stopped in sequence, each node
+        goes while the others are idle, and they handle its removal before their own turn."""
+        running = [n for n in reversed(self.nodes.values()) if n.popen.poll() is None]
+        for index, node in enumerate(running):
             node.popen.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + timeout_s
-        for node in running:
             try:
-                node.popen.wait(max(deadline - time.monotonic(), 0.0))
+                node.popen.wait(timeout_s)
             except subprocess.TimeoutExpired:
                 node.popen.send_signal(signal.SIGUSR1)     # the node dumps every thread's stack to its log
                 time.sleep(STACK_DUMP_WAIT_S)
                 node.popen.kill()
                 node.popen.wait()
+            if index + 1 < len(running):
+                time.sleep(STOP_SETTLE_S)
         for node in self.nodes.values():
             self.exit_codes.setdefault(node.name, node.popen.wait())
         return dict(self.exit_codes)
@@ -281,6 +296,18 @@ class Probe:
         """The last JSON status (run_status / recorder_status) received on ``topic``, parsed."""
         store = self.messages.get(topic)
         return json.loads(store[-1].data) if store else None
+
+    def wait_departed(self, names: Sequence[str], timeout_s: float = DEPARTURE_WAIT_S) -> bool:
+        """Wait until no node called one of ``names`` is left in this probe's view of the graph (its
+        discovery has handled their removal), at most ``timeout_s``; True if they left. Before
+        :meth:`close` after stopping nodes: Fast DDS 3.2 can deadlock when a participant is destroyed
+        while it handles a remote one's removal (:meth:`ProcessGraph.stop`)."""
+        end = time.monotonic() + timeout_s
+        while set(names) & set(self.node.get_node_names()):
+            if time.monotonic() > end:
+                return False
+            time.sleep(POLL_S)
+        return True
 
     def close(self) -> None:
         self._rclpy.try_shutdown(context=self.context)
@@ -371,6 +398,7 @@ def run_dig(bag: str | Path, log_dir: str | Path, *, condition: str = "mixed", p
                              startup_timeout_s, "the recorder to write every published message")
             recorder = probe.status("recorder_status")
         codes = nodes.stop()
+        probe.wait_departed(list(nodes.nodes))
     bad = {name: code for name, code in codes.items() if code != 0}
     if bad:
         raise GraphError(f"nodes exited with non-zero codes {bad} (logs in {log_dir})")

@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import argparse
 import re
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
@@ -106,6 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``excavator`` console script; returns the exit code."""
     args = build_parser().parse_args(argv)
+    previous = _interrupt_on_termination()
     try:
         return args.run(args)
     except CliError as exc:
@@ -114,6 +117,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return INTERRUPTED_EXIT
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _interrupt_on_termination() -> dict:
+    """SIGTERM and SIGHUP (a closed terminal) end a command as Ctrl-C does (KeyboardInterrupt): the node
+    graph, whose processes have a process group of their own, is then stopped in order and its bag
+    closed. Returns the handlers it replaced (none off the main thread, where Python sets no handler)."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {signum: signal.signal(signum, signal.default_int_handler) for signum in (signal.SIGTERM, signal.SIGHUP)}
 
 
 if __name__ == "__main__":

@@ -5,8 +5,8 @@
   kill -- the recorder writes its open chunk every ``flush_period_s``.
 * SIGKILL of the simulator mid-run, then a new simulator: the latched ``cylinder_trajectory`` (ik_solver)
   reaches it and it completes a run.
-* SIGINT of ``excavator dig``: exit status 130, every child process ends, the bag is closed (metadata.yaml
-  written, readable without repair).
+* Ctrl-C (SIGINT to the job's process group) or SIGTERM of ``excavator dig``: exit status 130, every
+  child process ends, the bag is closed (metadata.yaml written, readable without repair).
 * A node that dies during ``excavator dig``: exit status 1, one ``excavator: error:`` line naming it,
   no hang (the CLI's deadlines; this test only bounds its own wait).
 
@@ -130,9 +130,10 @@ def alive(pid: int) -> bool:
 
 
 def start_dig(out: Path, *extra: str) -> subprocess.Popen:
+    """``excavator dig`` in a process group of its own, as a shell starts a foreground job."""
     return subprocess.Popen([EXCAVATOR, "dig", "--duration", "6", "--state-rate", str(STATE_RATE_HZ),
                              "--out", str(out), *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, process_group=0)
 
 
 def wait_for(condition, what: str, proc: subprocess.Popen) -> None:
@@ -151,18 +152,22 @@ def simulator_streaming(out: Path) -> bool:
     return log.exists() and "run 1:" in log.read_text(errors="replace")
 
 
-def test_sigint_of_dig_ends_every_child_and_closes_the_bag(tmp_path: Path) -> None:
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_interrupted_dig_ends_every_child_and_closes_the_bag(tmp_path: Path, signum: int) -> None:
+    """Ctrl-C in a terminal (SIGINT to the foreground process group) or SIGTERM: the launcher alone gets
+    it (the nodes have process groups of their own), stops the nodes in order, and the bag is closed."""
     out = tmp_path / "run"
     dig = start_dig(out)
     wait_for(lambda: simulator_streaming(out), "a streaming simulator", dig)
     children = descendants(dig.pid)
     assert children, "the graph's node processes"
-    dig.send_signal(signal.SIGINT)
+    assert all(os.getpgid(pid) == pid for pid in children), "every node leads a process group of its own"
+    os.killpg(dig.pid, signum)
     try:
         _, err = dig.communicate(timeout=DEADLINE_S)
     except subprocess.TimeoutExpired:
         dig.kill()
-        pytest.fail("excavator dig did not end after SIGINT")
+        pytest.fail(f"excavator dig did not end after {signal.Signals(signum).name}")
     assert dig.returncode == 130, err
     assert "Traceback" not in err, err
     still = [pid for pid in children if alive(pid)]

@@ -3,6 +3,8 @@ of the latched topics, and a recorder killed with SIGKILL whose bag is repaired.
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -117,3 +119,38 @@ def test_run_dig_refuses_an_existing_bag(tmp_path):
     (tmp_path / "bag").mkdir()
     with pytest.raises(GraphError, match="already exists"):
         run_dig(tmp_path / "bag", tmp_path / "logs")
+
+
+SIGINT_RECORDER = """
+import signal, sys, time
+path = sys.argv[1]
+def on_sigint(*_):
+    signalled = time.monotonic()
+    time.sleep(0.2)                           # a node's teardown
+    with open(path, "w") as out:
+        out.write(f"{signalled!r} {time.monotonic()!r}")
+    sys.exit(0)
+signal.signal(signal.SIGINT, on_sigint)
+open(path + ".ready", "w").close()
+while True:
+    time.sleep(0.01)
+"""
+
+
+def test_stop_stops_one_node_at_a_time_last_started_first(tmp_path):
+    """Nodes are stopped in sequence (Fast DDS can deadlock when participants are torn down while they
+    handle each other's removal): each SIGINT comes only after the node stopped before it has ended."""
+    from excavator_ros.cli.graph import NodeProcess, ProcessGraph
+    with ProcessGraph(tmp_path / "logs") as graph:
+        for name in ("first", "second", "third"):
+            record = tmp_path / name
+            popen = subprocess.Popen([sys.executable, "-c", SIGINT_RECORDER, str(record)])
+            graph.nodes[name] = NodeProcess(name, "fake", popen, tmp_path / f"{name}.log")
+            wait_for(graph, lambda: record.with_name(name + ".ready").exists(), f"{name} ready")
+        codes = graph.stop()
+    assert codes == {"first": 0, "second": 0, "third": 0}
+    signalled, ended = {}, {}
+    for name in codes:
+        signalled[name], ended[name] = map(float, (tmp_path / name).read_text().split())
+    assert signalled["third"] < signalled["second"] < signalled["first"]            # last started first
+    assert ended["third"] < signalled["second"] and ended["second"] < signalled["first"]   # one at a time
