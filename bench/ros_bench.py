@@ -19,7 +19,13 @@ Throughput (real_time_factor 0, states at 100 Hz and 1 kHz, the standard dig)
 Real time (real_time_factor 1.0)
     The probe records ``time.monotonic()`` at the receipt of every joint_states message; the jitter of a
     period is |t[i+1] - t[i] - 1/rate|, reported as p50 and p99 in ms (all periods of the run). Peer:
-    bench/ros_peer.py paced by absolute wall-clock deadlines, measured by the same computation.
+    bench/ros_peer.py paced by absolute wall-clock deadlines, measured by the same computation. Beside it
+    ``simulator_lateness_{p50,p99,max}_ms_*``: the simulator's own report (run_status ``lateness_ms``) of
+    how late each sample's publishing began after its deadline, the source's share of that jitter. The
+    recorder keeps its default status_period_s here (the 5 ms of the throughput runs would make it and
+    the probe, which parses every recorder_status, busier than in a user's graph). In the throughput and
+    memory runs the probe unsubscribes joint_states after the first message: it then neither competes
+    for the two cores nor is a second reader the simulator sends every state to.
 
 Memory
     The simulator's RSS (psutil, every RSS_PERIOD_S) sampled while it streams a long dig as fast as it can;
@@ -56,7 +62,8 @@ from excavator_ros.model.config import load_config
 REPO_ROOT = Path(__file__).resolve().parent.parent
 #: Period of the simulator RSS samples of the memory figure (s).
 RSS_PERIOD_S = 0.01
-#: The recorder's status_period_s in bench runs: the resolution of "bag complete" (s).
+#: The recorder's status_period_s in the throughput and memory runs: the resolution of "bag complete" (s).
+#: The real-time (jitter) runs keep the node's default, as a user's graph runs.
 RECORDER_STATUS_PERIOD_S = 0.005
 
 
@@ -147,6 +154,7 @@ class GraphRun:
     published: dict[str, int]
     in_bag: dict[str, int]
     rss: list[tuple[float, int]]          # (wall s, bytes) of the simulator while it streamed
+    lateness_ms: dict[str, float] | None  # run_status lateness_ms of a real-time run (simulator's own)
 
     @property
     def stream_wall_s(self) -> float:
@@ -206,6 +214,9 @@ def run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_s
               every_state: bool = False) -> GraphRun:
     """One dig through the node graph (excavator_ros.cli.graph.run_dig: recorder, simulator, ik_solver,
     trajectory_generator) plus bench/probe.py, on a leased ROS domain; the figures of the run (module doc).
+    ``every_state``: the probe records every joint_states receipt and the recorder keeps its default
+    status period (the real-time runs); else the probe keeps only the first state and the recorder
+    reports every RECORDER_STATUS_PERIOD_S.
     A failing run raises RuntimeError naming a copy of its logs (the work folder itself is removed)."""
     try:
         return _run_graph(workdir, rate_hz, real_time_factor, duration_s, deadline_s, path_rate_hz, sample_rss,
@@ -249,7 +260,7 @@ def _run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_
                                 path_rate_hz=path_rate_hz, real_time_factor=real_time_factor, timeout_s=deadline_s,
                                 startup_timeout_s=deadline_s, graph=nodes, attach=observe,
                                 simulator_params=simulator_params,
-                                recorder_params={"status_period_s": RECORDER_STATUS_PERIOD_S})
+                                recorder_params=None if every_state else {"status_period_s": RECORDER_STATUS_PERIOD_S})
         finally:
             if timing.poll() is None:
                 timing.terminate()
@@ -262,7 +273,8 @@ def _run_graph(workdir: Path, rate_hz: float, real_time_factor: float, duration_
                     complete_wall_s=_final_status(seen["statuses"])["wall_s"],
                     bag_complete_wall_s=_bag_complete(seen),
                     state_monotonic_s=seen["state_monotonic_s"], published=final["published"],
-                    in_bag={t: counts.get(t, 0) for t in graph.stream_topics_resolved("/")}, rss=rss.samples)
+                    in_bag={t: counts.get(t, 0) for t in graph.stream_topics_resolved("/")}, rss=rss.samples,
+                    lateness_ms=final.get("lateness_ms"))
 
 
 def rate_tag(rate_hz: float) -> str:
@@ -332,12 +344,13 @@ def realtime(settings: RosSettings) -> dict[str, object]:
     figures: dict[str, object] = {}
     for rate_hz in settings.rates_hz:
         tag = rate_tag(rate_hz)
-        ours, peers = [], []
+        ours, peers, lateness = [], [], []
         for _ in range(settings.repeats):
             with tempfile.TemporaryDirectory(prefix="bench_graph_") as workdir:
                 run = run_graph(Path(workdir), rate_hz, 1.0, settings.dig_duration_s, settings.deadline_s,
                                 every_state=True)
             ours.append(jitter_ms(run.state_monotonic_s, rate_hz))
+            lateness.append(run.lateness_ms)
             with tempfile.TemporaryDirectory(prefix="bench_peer_") as workdir, \
                     graph.ProcessGraph(Path(workdir) / "logs") as domain:
                 peer = run_peer(round(run.sim_s * rate_hz) + 1, rate_hz, True, domain.env, Path(workdir),
@@ -348,6 +361,8 @@ def realtime(settings: RosSettings) -> dict[str, object]:
             figures[f"bare_rclpy_jitter_{quantile}_ms_{tag}"] = median([j[index] for j in peers])
             figures[f"jitter_{quantile}_over_bare_rclpy_{tag}"] = ratio(
                 figures[f"jitter_{quantile}_ms_{tag}"], figures[f"bare_rclpy_jitter_{quantile}_ms_{tag}"])
+        for quantile in ("p50", "p99", "max"):         # the simulator's own share (run_status lateness_ms)
+            figures[f"simulator_lateness_{quantile}_ms_{tag}"] = median([late[quantile] for late in lateness])
     return figures
 
 

@@ -14,7 +14,10 @@
   showed as RSS growth while it streamed (docs/benchmarks.md, Memory). 512 samples per writer bound that
   at about 3 MB for all state topics; a writer whose history is full blocks in publish (max_blocking_time
   60 s, instead of failing after the default 100 ms) until the readers acknowledge: back-pressure, never a
-  lost sample. Readers keep the Fast DDS defaults.
+  lost sample. The 512 are allocated when the writer is created (allocated_samples; default 32 and grown
+  on demand), so the history's growth does not show as RSS growth while a run streams: about 4 MB more at
+  start, then flat (docs/benchmarks.md, Memory). Readers keep the Fast DDS defaults: a reader limit makes
+  a full reader reject samples, which the writer must then resend (slower, measured).
 
   Every ROS-mapped QoS policy (reliability kind, durability, history kind and depth) still comes from the
   nodes: rmw_fastrtps applies them over this default profile.
@@ -27,7 +30,7 @@
           <max_samples>512</max_samples>
           <max_instances>1</max_instances>
           <max_samples_per_instance>512</max_samples_per_instance>
-          <allocated_samples>32</allocated_samples>
+          <allocated_samples>512</allocated_samples>
         </resourceLimitsQos>
       </topic>
       <qos>

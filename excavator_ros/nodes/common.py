@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import faulthandler
+import gc
 import json
 import math
 import signal
@@ -426,6 +427,7 @@ def run_node(prog: str, description: str, params: Sequence[Param], factory: Call
     code = 0
     try:
         node = factory()
+        gc.freeze()      # what the node set up is long-lived: no full collection scans it (simulator._stream)
         spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -51,13 +51,16 @@ count: they must not stand in for a recorder not matched yet); ``run_status`` er
 run_status (transient_local JSON, on every change of state): ``state`` idle | running | complete | error,
 ``run`` (number of the last run started, from 1), ``samples`` (of that run), ``sent`` (samples of it
 published so far), ``published`` (messages per state topic since the node started), ``sim_time`` (s),
-``condition``, ``rejected`` (inputs rejected so far) and, after a rejection, ``error`` (one line naming
-the field, or the ReachError's point and reason). A rejected input sets state ``error`` (unless a run is
+``condition``, ``rejected`` (inputs rejected so far), after a real-time run (``real_time_factor`` > 0)
+``lateness_ms`` {p50, p99, max}: how late the publishing of each sample began after its wall-clock
+deadline, i.e. the simulator's own share of the period jitter a subscriber sees, and, after a
+rejection, ``error`` (one line naming the field, or the ReachError's point and reason). A rejected input sets state ``error`` (unless a run is
 being streamed: that run goes on) and changes nothing else: sim time and the last valid run are kept. A
 run that starts clears ``error``.
 """
 from __future__ import annotations
 
+import gc
 import threading
 import time
 
@@ -174,6 +177,12 @@ class RunStream:
         for publisher, rows in self._chunk[0 if clock else 1:]:
             publisher.publish(rows[row].tobytes())
         return clock
+
+
+def lateness_summary_ms(lateness_s: np.ndarray) -> dict[str, float]:
+    """p50, p99 and max of how late each sample's publishing began after its wall-clock deadline (ms)."""
+    p50, p99 = np.percentile(lateness_s, (50.0, 99.0)) * 1e3
+    return {"p50": round(float(p50), 4), "p99": round(float(p99), 4), "max": round(float(lateness_s.max()) * 1e3, 4)}
 
 
 #: Samples serialized at once by RunStream (bounds the bytes held; about 1 kB per sample for all topics).
@@ -298,7 +307,8 @@ class Simulator(Node):
         """Abort the running run (if any) and stream ``result`` as the next run, in the worker thread."""
         self._halt()
         stream = RunStream(self.arm, result, self._next_time, self.p["clock_rate_hz"])
-        self._update(state="running", run=self._status["run"] + 1, samples=stream.size, sent=0, error=None)
+        self._update(state="running", run=self._status["run"] + 1, samples=stream.size, sent=0, error=None,
+                     lateness_ms=None)
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._run, args=(stream, self._stop), daemon=True)
         self._worker.start()
@@ -351,11 +361,18 @@ class Simulator(Node):
     def _stream(self, stream: RunStream, stop: threading.Event) -> None:
         rtf, window = self.p["real_time_factor"], self.p["inflight_window"]
         period = 1.0 / self.p["state_rate_hz"]
+        # Everything alive now (modules, the model, this run's arrays) leaves the cyclic collector's
+        # reach: a full collection then scans only what the stream allocates, instead of pausing the
+        # process for tens of ms (measured: 39 ms for the ~75k objects of a started node).
+        gc.freeze()
+        lateness = np.zeros(stream.size) if rtf > 0.0 else None
         wall_start = time.perf_counter()
         for i in range(stream.size):
             if rtf > 0.0:
-                if wait_until(wall_start + (stream.t[i] - stream.t[0]) / rtf, stop, self.p["spin_wait_s"]):
+                deadline = wall_start + (stream.t[i] - stream.t[0]) / rtf
+                if wait_until(deadline, stop, self.p["spin_wait_s"]):
                     break
+                lateness[i] = time.perf_counter() - deadline
             elif stop.is_set():
                 break
             if not self.context.ok():
@@ -376,9 +393,11 @@ class Simulator(Node):
             if window and (i + 1) % window == 0:
                 self._wait_acked(stop)
         else:
-            self._update(state="complete")
+            late = {} if lateness is None else {"lateness_ms": lateness_summary_ms(lateness)}
+            self._update(state="complete", **late)
             self.get_logger().info(f"run {self._status['run']} complete: {stream.size} samples streamed in "
-                                   f"{time.perf_counter() - wall_start:.2f} s wall")
+                                   f"{time.perf_counter() - wall_start:.2f} s wall"
+                                   + (f", lateness {late['lateness_ms']} ms" if late else ""))
 
     def _wait_acked(self, stop: threading.Event) -> None:
         """Block until every matched subscriber acknowledged everything published on the state topics.

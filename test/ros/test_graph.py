@@ -32,6 +32,11 @@ def test_dig_through_the_graph_records_every_published_message(tmp_path, arm, na
                   namespace=namespace, timeout_s=DEADLINE_S)
     assert run.run_status["state"] == "complete"
     assert set(run.exit_codes.values()) == {0}
+    if real_time_factor > 0.0:         # the simulator's own lateness behind its deadlines (no bound asserted)
+        late = run.run_status["lateness_ms"]
+        assert 0.0 <= late["p50"] <= late["p99"] <= late["max"]
+    else:
+        assert "lateness_ms" not in run.run_status
     info = bags.bag_info(run.bag)
     resolved = dict(zip(SIMULATOR_STREAMS, stream_topics_resolved(namespace or "/")))
     samples = trajectories.sample_count(DURATION_S, state_rate_hz)
