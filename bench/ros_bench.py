@@ -122,15 +122,22 @@ def run_peer(samples: int, rate_hz: float, paced: bool, env: dict[str, str], wor
              deadline_s: float, objects: bool = False) -> dict[str, object]:
     """One bare rclpy publisher -> subscriber run (``objects``: message objects, else pre-serialized bytes);
     the figures it gives."""
-    sub_json, pub_json = workdir / "peer_sub.json", workdir / "peer_pub.json"
+    sub_json, pub_json, leave = workdir / "peer_sub.json", workdir / "peer_pub.json", workdir / "peer_sub.leave"
     common = ["--samples", str(samples), "--rate-hz", repr(rate_hz), "--deadline-s", repr(deadline_s)]
     launched = time.time()
-    subscriber = bench_process("ros_peer", ["subscribe", *common, "--out", str(sub_json)], env,
-                               workdir / "peer_sub.log")
+    subscriber = bench_process("ros_peer", ["subscribe", *common, "--out", str(sub_json), "--leave", str(leave)],
+                               env, workdir / "peer_sub.log")
     publisher = bench_process("ros_peer", ["publish", *common, *(["--paced"] if paced else []),
                                            *(["--objects"] if objects else []), "--out", str(pub_json)],
                               env, workdir / "peer_pub.log")
-    wait_all([publisher, subscriber], deadline_s)
+    # one process leaves the graph at a time (excavator_ros.cli.graph.ProcessGraph.stop): the subscriber
+    # waits for ``leave``, created once the publisher has exited
+    try:
+        wait_all([publisher], deadline_s)
+    finally:
+        time.sleep(graph.STOP_SETTLE_S)
+        leave.touch()
+    wait_all([subscriber], deadline_s)
     sub, pub = json.loads(sub_json.read_text()), json.loads(pub_json.read_text())
     received = sum(sub["received"].values())
     wall_s = sub["last_wall_s"] - sub["first_wall_s"]     # first to last receipt, as for the graph

@@ -22,7 +22,7 @@ simulator, so both jitter figures come from the same computation.
 
 Run by bench/ros_bench.py (each process on the harness's own ROS_DOMAIN_ID, localhost discovery)::
 
-    python -m bench.ros_peer subscribe --samples N --rate-hz R --out sub.json
+    python -m bench.ros_peer subscribe --samples N --rate-hz R --out sub.json [--leave FILE]
     python -m bench.ros_peer publish --samples N --rate-hz R [--paced] [--objects] --out pub.json
 
 Both write a JSON of wall-clock times (``time.time()``, one clock for both processes) and counts.
@@ -61,8 +61,6 @@ from excavator_ros.nodes.common import (
 #: The simulator's pacing and /clock rate (config/nodes.yaml), so the peer paces and clocks the same way.
 SPIN_WAIT_S = node_defaults("simulator")["spin_wait_s"]
 CLOCK_RATE_HZ = node_defaults("simulator")["clock_rate_hz"]
-#: Longest wait of the subscriber for the publisher to leave the graph before its own teardown (s).
-PUBLISHER_EXIT_WAIT_S = 30.0
 
 # JointState channel names per topic; every other stream carries no names.
 JOINT_STATE_NAMES: dict[str, tuple[str, ...]] = {
@@ -219,10 +217,12 @@ def run_subscriber(args: argparse.Namespace) -> dict:
                   "last_wall_s": node.last_wall_s, "state_monotonic_s": node.state_monotonic_s,
                   "complete": node.done.done()}
         args.out.write_text(json.dumps(result))
-        # Leave only after the publisher has: Fast DDS 3.2 can deadlock when a participant is destroyed
-        # while it handles the removal of a remote one (excavator_ros.cli.graph.ProcessGraph.stop).
-        end = time.monotonic() + PUBLISHER_EXIT_WAIT_S
-        while any(node.count_publishers(topic) for topic in STREAMED_TOPICS) and time.monotonic() < end:
+        # Leave only once the publisher's process has ended (the harness then creates ``--leave``): Fast
+        # DDS 3.2 can deadlock when a participant is destroyed while it handles the removal of a remote
+        # one (excavator_ros.cli.graph.ProcessGraph.stop). The publisher's topics vanishing is not enough:
+        # they go before its participant is destroyed.
+        end = time.monotonic() + args.deadline_s
+        while args.leave is not None and not args.leave.exists() and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.01)
         return result
     finally:
@@ -239,6 +239,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--objects", action="store_true", help="publish message objects, not pre-serialized bytes")
     parser.add_argument("--deadline-s", type=float, default=120.0, help="give up waiting after this")
     parser.add_argument("--out", type=Path, required=True, help="JSON written at the end")
+    parser.add_argument("--leave", type=Path, help="subscriber: leave the graph only once this file exists")
     args = parser.parse_args(argv)
     rclpy.init()
     result: dict = {}

@@ -298,15 +298,16 @@ class Probe:
         return json.loads(store[-1].data) if store else None
 
     def wait_departed(self, names: Sequence[str], timeout_s: float = DEPARTURE_WAIT_S) -> bool:
-        """Wait until no node called one of ``names`` is left in this probe's view of the graph (its
-        discovery has handled their removal), at most ``timeout_s``; True if they left. Before
-        :meth:`close` after stopping nodes: Fast DDS 3.2 can deadlock when a participant is destroyed
-        while it handles a remote one's removal (:meth:`ProcessGraph.stop`)."""
+        """Wait until no node called one of ``names`` is left in this probe's view of the graph, then
+        STOP_SETTLE_S more (a participant's own removal follows its nodes'), at most ``timeout_s`` in
+        all; True if they left. Before :meth:`close` after stopping nodes: Fast DDS 3.2 can deadlock when
+        a participant is destroyed while it handles a remote one's removal (:meth:`ProcessGraph.stop`)."""
         end = time.monotonic() + timeout_s
         while set(names) & set(self.node.get_node_names()):
             if time.monotonic() > end:
                 return False
             time.sleep(POLL_S)
+        time.sleep(STOP_SETTLE_S)
         return True
 
     def close(self) -> None:
