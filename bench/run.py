@@ -133,8 +133,8 @@ ROWS = (
     ("messages/s into the bag (1 kHz)", "pipeline_msgs_per_s", "bare rclpy, message objects",
      "bare_rclpy_objects_msgs_per_s_1khz", None, ""),
     ("recorder lag behind run_status complete, s, 1 kHz", "recorder_lag_s_1khz", "", None, None, ""),
-    *((f"simulator's own lateness p99 / max, ms, {label}", f"simulator_lateness_p99_ms_{tag}", "max",
-       f"simulator_lateness_max_ms_{tag}", None, "") for tag, label in RATES),
+    *((f"simulator's own lateness p99, ms, {label} (its max beside it)", f"simulator_lateness_p99_ms_{tag}",
+       "max", f"simulator_lateness_max_ms_{tag}", None, "") for tag, label in RATES),
 )
 
 

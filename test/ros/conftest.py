@@ -37,8 +37,7 @@ def probe_factory(graph: ProcessGraph) -> Iterator[Callable[..., Probe]]:
         return probes[-1]
     yield make
     # nodes that exited on their own or after SIGINT (a SIGKILLed one never announces its removal)
-    stopped = [node.name for node in graph.nodes.values() if (node.popen.poll() or 0) >= 0 and
-               node.popen.returncode is not None]
+    stopped = [node.name for node in graph.nodes.values() if (code := node.popen.poll()) is not None and code >= 0]
     for probe in probes:
         probe.wait_departed(stopped)       # not torn down while handling their removal (ProcessGraph.stop)
         probe.close()
