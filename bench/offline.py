@@ -18,6 +18,13 @@ Peers, on the same URDF (``arm.urdf_text``) and the same states (q, qd, qdd of t
     The peers compute only the unloaded joint torques: a subset of the workload (no IK, cylinders, soil,
     pins, power), so the ratios offline / peer are conservative.
 
+Heap
+    The model runs as the entry points run it: ``excavator_ros.model.heap.keep_heap()`` (glibc keeps
+    64 MB of slack above the heap, so a dig reuses the pages of the one before instead of faulting fresh
+    ones), for ours and the peers alike. ``offline_samples_per_s_glibc_default_heap`` is the same workload
+    timed in a fresh process that never calls it (``python -m bench.offline``): what a script calling
+    ``run_dig`` without it gets.
+
 Scaling
     The same workload on paths of 1e3 .. 1e6 samples (same 7.5 s dig, higher sample rate); the slope of
     log(time) against log(samples) by least squares is ``offline_scaling_exponent`` (1 = linear).
@@ -33,8 +40,14 @@ import mujoco
 import numpy as np
 import pinocchio
 
-from excavator_ros.model import dynamics, pipeline, trajectories
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from excavator_ros.model import dynamics, heap, pipeline, trajectories
 from excavator_ros.model.arm import Arm
+from excavator_ros.model.config import load_config
 
 from bench.harness import median_seconds, ratio
 
@@ -143,8 +156,24 @@ def scaling(arm: Arm, settings: OfflineSettings) -> dict[str, object]:
             "offline_scaling_samples": sizes, "offline_scaling_seconds": seconds}
 
 
+def standard_dig_seconds(arm: Arm, settings: OfflineSettings) -> float:
+    """Median seconds of one standard dig (the workload), path sampled outside the timing."""
+    path = standard_path(arm)
+    return median_seconds(lambda: pipeline.run_dig(arm, path=path), settings.repeats, settings.min_seconds)
+
+
+def default_heap_seconds(settings: OfflineSettings) -> float:
+    """:func:`standard_dig_seconds` in a fresh process that never calls ``heap.keep_heap`` (this module's
+    ``__main__``)."""
+    repo = str(Path(__file__).resolve().parent.parent)
+    out = subprocess.run([sys.executable, "-m", "bench.offline", json.dumps([settings.repeats, settings.min_seconds])],
+                         cwd=repo, capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
 def run(arm: Arm, settings: OfflineSettings) -> dict[str, object]:
     """Every offline figure of issue 6, medians over ``settings.repeats``."""
+    heap.keep_heap()
     path = standard_path(arm)
     result = pipeline.run_dig(arm, path=path)
     q, qd, qdd = (np.ascontiguousarray(a, dtype=float) for a in (result.q, result.qd, result.qdd))
@@ -152,7 +181,8 @@ def run(arm: Arm, settings: OfflineSettings) -> dict[str, object]:
     mj_model, mj_data = mujoco_model(arm.urdf_text, arm.cfg.gravity_m_s2)
     pin_data = arm.model.createData()
 
-    offline_s = median_seconds(lambda: pipeline.run_dig(arm, path=path), settings.repeats, settings.min_seconds)
+    offline_s = standard_dig_seconds(arm, settings)
+    default_heap_s = default_heap_seconds(settings)
     with_path_s = median_seconds(lambda: pipeline.run_dig(arm), settings.repeats, settings.min_seconds)
     pinocchio_s = median_seconds(lambda: pinocchio_loop(arm.model, pin_data, q, qd, qdd), settings.repeats,
                                  settings.min_seconds)
@@ -166,12 +196,16 @@ def run(arm: Arm, settings: OfflineSettings) -> dict[str, object]:
         "offline_samples": samples,
         "offline_samples_per_s": samples / offline_s,
         "offline_run_dig_with_path_samples_per_s": samples / with_path_s,
+        "offline_samples_per_s_glibc_default_heap": samples / default_heap_s,
+        "offline_heap_top_pad_bytes": heap.TOP_PAD_BYTES,
         "pinocchio_loop_samples_per_s": samples / pinocchio_s,
         "mujoco_loop_samples_per_s": samples / mujoco_s,
         "peer_torque_max_rel_diff": peer_diff,
         "offline_torque_vs_pinocchio_max_rel_diff": ours_diff,
     }
     figures["offline_over_mujoco"] = ratio(figures["offline_samples_per_s"], figures["mujoco_loop_samples_per_s"])
+    figures["offline_glibc_default_heap_over_mujoco"] = ratio(figures["offline_samples_per_s_glibc_default_heap"],
+                                                              figures["mujoco_loop_samples_per_s"])
     figures["offline_over_pinocchio_loop"] = ratio(figures["offline_samples_per_s"],
                                                    figures["pinocchio_loop_samples_per_s"])
     figures["offline_goal_met"] = bool(figures["offline_samples_per_s"] >= OFFLINE_GOAL_SAMPLES_PER_S
@@ -179,3 +213,9 @@ def run(arm: Arm, settings: OfflineSettings) -> dict[str, object]:
     figures.update(scaling(arm, settings))
     figures["offline_profile"] = profile(lambda: pipeline.run_dig(arm, path=path), settings.profile_top)
     return figures
+
+
+if __name__ == "__main__":
+    # the default-heap timing (default_heap_seconds): argv[1] = JSON [repeats, min_seconds]; prints seconds
+    repeats, min_seconds = json.loads(sys.argv[1])
+    print(standard_dig_seconds(Arm.from_config(load_config()), OfflineSettings(repeats, min_seconds, ())))

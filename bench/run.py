@@ -119,6 +119,8 @@ ROWS = (
      "mujoco_loop_samples_per_s", "offline_over_mujoco", ">= 1e6 and >= 5x MuJoCo"),
     ("offline mixed dig, samples/s", "offline_samples_per_s", "Pinocchio rnea loop",
      "pinocchio_loop_samples_per_s", "offline_over_pinocchio_loop", ""),
+    ("same, glibc's default heap (no keep_heap)", "offline_samples_per_s_glibc_default_heap",
+     "MuJoCo mj_inverse loop", "mujoco_loop_samples_per_s", "offline_glibc_default_heap_over_mujoco", ""),
     ("offline scaling exponent (1e3..1e6 samples)", "offline_scaling_exponent", "", None, None, "~1"),
     *(_rtf_row(tag, label) for tag, label in RATES),
     ("messages/s into the bag (1 kHz)", "pipeline_msgs_per_s", "bare rclpy", "bare_rclpy_msgs_per_s",

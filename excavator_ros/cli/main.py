@@ -24,6 +24,7 @@ from collections.abc import Callable, Sequence
 from typing import NoReturn
 
 from excavator_ros.cli import dig, optimize, report, study, sweep
+from excavator_ros.model import heap
 from excavator_ros.cli.errors import (
     INTERRUPTED_EXIT,
     USAGE_EXIT,
@@ -108,6 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``excavator`` console script; returns the exit code."""
     args = build_parser().parse_args(argv)
+    heap.keep_heap()                   # the vectorised model reuses its heap pages (model/heap.py)
     previous = _interrupt_on_termination()
     try:
         return args.run(args)

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from excavator_ros.model import heap
 from excavator_ros.model.arm import Arm
 from excavator_ros.model.config import default_config_path, load_config
 from excavator_ros.model.pipeline import run_dig
@@ -277,6 +278,7 @@ def _arm(config_path: str | Path | None, overrides: Mapping[str, Value]) -> Arm:
 
 def evaluate_point(point: Mapping[str, Value], config_path: str | Path | None = None) -> dict[str, Any]:
     """One sweep row: the point's values, ``point_id``, ``error`` ("" on success) and the flat summary."""
+    heap.keep_heap()                  # idempotent: sweep workers are processes of their own (model/heap.py)
     row: dict[str, Any] = {ID_COLUMN: point_id(point), **point}
     overrides = {key: value for key, value in point.items() if key not in RUN_KEYS}
     try:

@@ -53,6 +53,7 @@ from excavator_ros.io.topics import (  # noqa: F401  (re-exported: the nodes' an
     quaternion_pitch,
 )
 from excavator_ros.model import config as model_config
+from excavator_ros.model import heap
 from excavator_ros.model.arm import PLANAR_TOLERANCE, Arm
 from excavator_ros.model.trajectories import TipPath, check_samples
 
@@ -422,6 +423,7 @@ def run_node(prog: str, description: str, params: Sequence[Param], factory: Call
               file=sys.stderr)
         return 2
     faulthandler.register(signal.SIGUSR1, all_threads=True)     # a hung node's stacks, on request (graph.stop)
+    heap.keep_heap()                   # the vectorised model reuses its heap pages (model/heap.py)
     rclpy.init(args=argv)
     node = None
     code = 0
