@@ -69,7 +69,9 @@ RECORDER_STATUS_PERIOD_S = 0.005
 
 @dataclass(frozen=True)
 class RosSettings:
-    repeats: int
+    repeats: int                   # real-time (jitter) runs and the /clock-every-sample runs
+    throughput_repeats: int        # RTF runs: a 7.5 s dig at 100 Hz streams in ~0.1 s, so one stall of
+                                   # the shared host moves a single run by half; more runs, steadier median
     dig_duration_s: float          # throughput and jitter runs
     rates_hz: tuple[float, ...]
     memory_sim_s: float            # sim time streamed for the RSS figure
@@ -79,12 +81,12 @@ class RosSettings:
 
 #: The longest single run the config allows (digging.max_duration_s): the full memory run streams it.
 LONGEST_RUN_S = load_config().digging.max_duration_s
-FULL = RosSettings(repeats=3, dig_duration_s=7.5, rates_hz=(100.0, 1000.0), memory_sim_s=LONGEST_RUN_S,
-                   memory_rate_hz=100.0, deadline_s=1800.0)
-QUICK = RosSettings(repeats=1, dig_duration_s=1.0, rates_hz=(100.0, 1000.0), memory_sim_s=60.0,
-                    memory_rate_hz=100.0, deadline_s=600.0)
-SMOKE = RosSettings(repeats=1, dig_duration_s=0.5, rates_hz=(100.0, 1000.0), memory_sim_s=30.0,
-                    memory_rate_hz=100.0, deadline_s=600.0)
+FULL = RosSettings(repeats=3, throughput_repeats=5, dig_duration_s=7.5, rates_hz=(100.0, 1000.0),
+                   memory_sim_s=LONGEST_RUN_S, memory_rate_hz=100.0, deadline_s=1800.0)
+QUICK = RosSettings(repeats=1, throughput_repeats=1, dig_duration_s=1.0, rates_hz=(100.0, 1000.0),
+                    memory_sim_s=60.0, memory_rate_hz=100.0, deadline_s=600.0)
+SMOKE = RosSettings(repeats=1, throughput_repeats=1, dig_duration_s=0.5, rates_hz=(100.0, 1000.0),
+                    memory_sim_s=30.0, memory_rate_hz=100.0, deadline_s=600.0)
 
 
 def jitter_ms(receipt_monotonic_s: list[float], rate_hz: float) -> tuple[float, float]:
@@ -301,7 +303,7 @@ def throughput(settings: RosSettings) -> dict[str, object]:
     for rate_hz in settings.rates_hz:
         tag = rate_tag(rate_hz)
         runs, peers, object_peers = [], [], []
-        for _ in range(settings.repeats):
+        for _ in range(settings.throughput_repeats):
             with tempfile.TemporaryDirectory(prefix="bench_graph_") as workdir:
                 runs.append(run_graph(Path(workdir), rate_hz, 0.0, settings.dig_duration_s, settings.deadline_s))
             samples = round(runs[-1].sim_s * rate_hz) + 1
