@@ -32,18 +32,17 @@ Scaling
 from __future__ import annotations
 
 import cProfile
+import json
 import pstats
+import subprocess
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pinocchio
-
-import json
-import subprocess
-import sys
-from pathlib import Path
 
 from excavator_ros.model import dynamics, heap, pipeline, trajectories
 from excavator_ros.model.arm import Arm

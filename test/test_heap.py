@@ -43,7 +43,5 @@ def test_keep_heap_removes_the_page_faults_of_a_repeated_dig():
     assert kept < 0.1 * default, (kept, default)
 
 
-def test_keep_heap_is_idempotent_and_reversible():
+def test_keep_heap_is_idempotent():
     assert heap.keep_heap() and heap.keep_heap()
-    assert heap.glibc_default()
-    assert heap.keep_heap()

@@ -24,7 +24,6 @@ from collections.abc import Callable, Sequence
 from typing import NoReturn
 
 from excavator_ros.cli import dig, optimize, report, study, sweep
-from excavator_ros.model import heap
 from excavator_ros.cli.errors import (
     INTERRUPTED_EXIT,
     USAGE_EXIT,
@@ -33,6 +32,7 @@ from excavator_ros.cli.errors import (
     reading_input,
     require_new_file,
 )
+from excavator_ros.model import heap
 
 PROG = "excavator"
 

@@ -19,9 +19,8 @@ import platform
 
 #: Slack glibc keeps above the heap (bytes): a standard dig needs ~6 MB of arrays, a 600 s run ~0.3 GB.
 TOP_PAD_BYTES = 64 << 20
-#: glibc's mallopt parameter number of M_TOP_PAD (malloc.h) and its default (DEFAULT_TOP_PAD).
+#: glibc's mallopt parameter number of M_TOP_PAD (malloc.h).
 M_TOP_PAD = -2
-DEFAULT_TOP_PAD_BYTES = 128 << 10
 
 _applied: int | None = None
 
@@ -44,7 +43,3 @@ def keep_heap(top_pad_bytes: int = TOP_PAD_BYTES) -> bool:
     _applied = top_pad_bytes if ok else None
     return ok
 
-
-def glibc_default() -> bool:
-    """Back to glibc's default pad (the benchmark measures the model both ways); True if applied."""
-    return keep_heap(DEFAULT_TOP_PAD_BYTES)

@@ -54,9 +54,9 @@ published so far), ``published`` (messages per state topic since the node starte
 ``condition``, ``rejected`` (inputs rejected so far), after a real-time run (``real_time_factor`` > 0)
 ``lateness_ms`` {p50, p99, max}: how late the publishing of each sample began after its wall-clock
 deadline, i.e. the simulator's own share of the period jitter a subscriber sees, and, after a
-rejection, ``error`` (one line naming the field, or the ReachError's point and reason). A rejected input sets state ``error`` (unless a run is
-being streamed: that run goes on) and changes nothing else: sim time and the last valid run are kept. A
-run that starts clears ``error``.
+rejection, ``error`` (one line naming the field, or the ReachError's point and reason). A rejected
+input sets state ``error`` (unless a run is being streamed: that run goes on) and changes nothing
+else: sim time and the last valid run are kept. A run that starts clears ``error``.
 """
 from __future__ import annotations
 
